@@ -1,0 +1,175 @@
+"""HydroServo-v0: a valve-controlled hydraulic cylinder tracking a reference inside moving bounds."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from hydro_env.core import (
+    O_ERROR, O_MARGIN, O_REWARD, STATUS_OK, TERMINATION, CoreArrays, control_step,
+    initial_measurement, new_work,
+)
+from hydro_env.measurement import MEASUREMENT_FIELDS, M_Y, N_MEAS
+from hydro_env.observation import N_OBS, OBS_LIMIT, learner_observation
+from hydro_env.scenario import Scenario
+from hydro_env.scenarios import make_scenario
+from hydro_env.validation import check_choice
+
+
+def validate_action(action: Any, n: int | None = None) -> np.ndarray:
+    """The action as a float64 array of shape (1,) (or (n, 1)); clear errors for bad input."""
+    arr = np.asarray(action)
+    if arr.dtype.kind not in "fiu" and arr.dtype != np.bool_:
+        raise TypeError(f"action must be a real number array, got dtype {arr.dtype} ({action!r})")
+    arr = arr.astype(np.float64, copy=False)
+    want = (1,) if n is None else (n, 1)
+    if arr.shape != want:
+        if n is None and arr.shape == ():
+            arr = arr.reshape(1)
+        elif n is not None and arr.shape == (n,):
+            arr = arr.reshape(n, 1)
+        else:
+            raise ValueError(f"action has shape {arr.shape}; expected {want}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action contains NaN or inf: {action!r}; allowed range [-1, 1] "
+                         "(values outside are saturated)")
+    return arr
+
+
+class HydroServoEnv(gym.Env):
+    """Valve-controlled hydraulic cylinder with time-varying output constraints.
+
+    The plant is the paper's (Li, Yao, Yang, Actuators 2026, 15, 238, eqs. 1-8) with the scenario's
+    time-varying parameters, disturbances, sensor noise and fidelity options; one ``step`` is one
+    control period (1 ms by default) of zero-order-hold input, integrated by RK4 sub-steps.
+
+    **Action space**: ``Box(-1, 1, (1,), float32)``, the valve voltage over ``u_max`` (10 V by
+    default). Values outside [-1, 1] are saturated (``info["saturated"]``); NaN or inf raise
+    ValueError.
+
+    **Observation space**: ``Box(-20, 20, (14,), float32)``, order-one features of the noisy
+    measurement (see :mod:`hydro_env.observation` for the layout). Scripted controllers read the raw
+    SI measurement instead through :attr:`measurement` (layout :data:`MEASUREMENT_FIELDS`).
+
+    **Reward**: ``-log(1 + |y - yd| / error_scale)`` per step, true position error, zero when exact;
+    leaving the bounds adds ``-termination_penalty`` (100 by default).
+
+    **Episode end**: ``terminated`` when y <= -F1(t) or y >= F2(t) (``info["termination"] ==
+    "constraint"``) or on a numerical failure (``"numerical"``); ``truncated`` at the scenario's
+    duration (``"time"``).
+
+    **Info** (every step): ``error`` (true y - yd, m), ``u`` (applied voltage, V), ``u_requested``
+    (V), ``saturated`` (bool), ``t`` (s), ``margin`` (distance to the nearer bound, m), and
+    ``termination`` on the last step.
+
+    **Arguments**: ``scenario`` (a name from :data:`hydro_env.scenarios.SCENARIOS` or a
+    :class:`Scenario`), ``render_mode`` (``None`` or ``"rgb_array"``), and any scenario, plant,
+    mismatch, disturbance or noise field as a keyword (``Scenario.accepted_overrides()``), e.g.
+    ``gym.make("HydroServo-v0", scenario="example3", sigma_y=0.0, coulomb_force=50.0)``.
+    ``reset(options={"y0": 0.2})`` starts from another position.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scenario: str | Scenario = "example3", render_mode: str | None = None,
+                 **overrides: Any) -> None:
+        super().__init__()
+        self.scenario: Scenario = make_scenario(scenario, **overrides)
+        self.render_mode = check_choice("render_mode", render_mode, [None, "rgb_array"])
+        self.core = CoreArrays.from_scenario(self.scenario)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(N_OBS,), dtype=np.float32)
+        self._x = self.core.x0.copy()
+        self._work = new_work()
+        self._meas = np.zeros(N_MEAS)
+        self._obs = np.zeros(N_OBS)
+        self._out = np.zeros(3)
+        self._normals = np.zeros(4)
+        self._k = 0
+        self._prev_action = 0.0
+        self._done = True
+        self._history: list[tuple[float, ...]] = []
+
+    # ------------------------------------------------------------------ the documented interface
+    @property
+    def measurement(self) -> np.ndarray:
+        """The raw noisy measurement in SI units (a copy); layout ``MEASUREMENT_FIELDS``."""
+        return self._meas.copy()
+
+    @property
+    def true_state(self) -> np.ndarray:
+        """[y (m), v (m/s), P1 (Pa), P2 (Pa), valve command (V)] of the true plant (a copy)."""
+        return self._x.copy()
+
+    @property
+    def time(self) -> float:
+        return self._k * self.core.dt
+
+    measurement_fields = MEASUREMENT_FIELDS
+
+    # ------------------------------------------------------------------ gymnasium API
+    def _draw_normals(self) -> None:
+        if self.core.noisy:
+            self._normals[:] = self.np_random.standard_normal(4)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        y0 = options.pop("y0", None)
+        if options:
+            raise TypeError(f"unknown reset option(s) {sorted(options)}; accepted: ['y0']")
+        core = self.core if y0 is None else CoreArrays.from_scenario(self.scenario, y0=y0)
+        self._x[:] = core.x0
+        self._k = 0
+        self._prev_action = 0.0
+        self._done = False
+        self._draw_normals()
+        self._meas[:] = initial_measurement(self.core, self._x, self._normals)
+        self._history = [(0.0, float(self._x[M_Y]), float(self._meas[4]), float(self._meas[7]),
+                          float(self._meas[9]), 0.0)] if self.render_mode else []
+        return self._observation(), {"t": 0.0, "error": float(self._x[M_Y] - self._meas[4]),
+                                     "margin": float(min(self._x[M_Y] + self._meas[7],
+                                                         self._meas[9] - self._x[M_Y]))}
+
+    def _observation(self) -> np.ndarray:
+        learner_observation(self._meas, self._prev_action, self.core.obs_scales, self._obs)
+        return self._obs.astype(np.float32)
+
+    def step(self, action: Any):
+        if self._done:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        a = float(validate_action(action)[0])
+        a_sat = min(max(a, -1.0), 1.0)
+        c = self.core
+        u = a_sat * c.u_max
+        t = self._k * c.dt
+        self._draw_normals()
+        status = control_step(t, self._x, u, c.n_sub, c.h, c.plant, c.dist, self._work,
+                              self._normals, c.noise, c.ref, c.bounds, self._meas, c.error_scale,
+                              self._out)
+        self._k += 1
+        self._prev_action = a_sat
+        reward = float(self._out[O_REWARD])
+        terminated = status != STATUS_OK
+        truncated = (not terminated) and self._k >= c.n_steps
+        info = {"error": float(self._out[O_ERROR]), "u": u, "u_requested": a * c.u_max,
+                "saturated": a != a_sat, "t": self._k * c.dt, "margin": float(self._out[O_MARGIN])}
+        if terminated:
+            reward -= self.scenario.termination_penalty
+            info["termination"] = TERMINATION[status]
+        elif truncated:
+            info["termination"] = "time"
+        self._done = terminated or truncated
+        if self.render_mode:
+            self._history.append((info["t"], float(self._x[M_Y]), float(self._meas[4]),
+                                  float(self._meas[7]), float(self._meas[9]), u))
+        return self._observation(), reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from hydro_env.render import render_history
+        return render_history(np.array(self._history), self.scenario.name)

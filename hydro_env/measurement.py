@@ -1,0 +1,10 @@
+"""Layout of the raw measurement that scripted controllers receive, in SI units.
+
+What a real controller would see: measured (noisy) y [m], v [m/s], P1, P2 [Pa]; the reference yd and
+its first two derivatives [m, m/s, m/s^2]; the bounds F1, dF1/dt, F2, dF2/dt [m, m/s]; time t [s].
+The environment's ``measurement`` property returns this 12-vector; ``MEASUREMENT_FIELDS`` names it.
+"""
+
+M_Y, M_V, M_P1, M_P2, M_YD, M_DYD, M_DDYD, M_F1, M_DF1, M_F2, M_DF2, M_T = range(12)
+N_MEAS = 12
+MEASUREMENT_FIELDS = ("y", "v", "P1", "P2", "yd", "dyd", "ddyd", "F1", "dF1", "F2", "dF2", "t")

@@ -1,0 +1,56 @@
+"""Sensor model: additive Gaussian noise and quantisation per measured channel (y, v, P1, P2).
+
+Noise is drawn by the environment's seeded ``numpy.random.Generator`` (four standard normals per
+control period, always in the channel order y, v, P1, P2, and only when some sigma is non-zero) and
+passed to the compiled :func:`measure`, so the sequence is reproducible and the same in the
+single and the vectorised environment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydro_env.jit import njit
+from hydro_env.validation import check_nonnegative
+
+N_NOISE = 8
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """sigma_y [m], sigma_v [m/s], sigma_p1 and sigma_p2 [Pa]; quant_* the quantisation steps (0 = off)."""
+
+    sigma_y: float = 0.0
+    sigma_v: float = 0.0
+    sigma_p1: float = 0.0
+    sigma_p2: float = 0.0
+    quant_y: float = 0.0
+    quant_v: float = 0.0
+    quant_p1: float = 0.0
+    quant_p2: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, check_nonnegative(f.name, getattr(self, f.name)))
+
+    @property
+    def is_noisy(self) -> bool:
+        return any(s > 0.0 for s in (self.sigma_y, self.sigma_v, self.sigma_p1, self.sigma_p2))
+
+    def to_array(self) -> np.ndarray:
+        return np.array([getattr(self, f.name) for f in dataclasses.fields(self)])
+
+
+@njit
+def measure(x, normals, noise, out):
+    """out[0:4] = measured y, v, P1, P2 from the true state x, with noise and quantisation."""
+    for i in range(4):
+        val = x[i] + noise[i] * normals[i]
+        q = noise[4 + i]
+        if q > 0.0:
+            val = q * math.floor(val / q + 0.5)
+        out[i] = val
