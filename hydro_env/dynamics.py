@@ -26,8 +26,23 @@ import math
 from hydro_env.disturbance import disturbance_eval
 from hydro_env.jit import njit
 from hydro_env.params import (
-    P_A, P_B, P_BE, P_CT, P_FC, P_FS, P_FSMOOTH, P_FV, P_KU, P_M, P_PR, P_PS, P_V01, P_V02,
-    P_STROKE, P_VALVE_HZ, P_VS,
+    P_A,
+    P_B,
+    P_BE,
+    P_CT,
+    P_FC,
+    P_FS,
+    P_FSMOOTH,
+    P_FV,
+    P_KU,
+    P_M,
+    P_PR,
+    P_PS,
+    P_STROKE,
+    P_V01,
+    P_V02,
+    P_VALVE_HZ,
+    P_VS,
 )
 
 N_STATE = 5

@@ -9,10 +9,17 @@ import numpy as np
 from gymnasium import spaces
 
 from hydro_env.core import (
-    O_ERROR, O_MARGIN, O_REWARD, STATUS_OK, TERMINATION, CoreArrays, control_step,
-    initial_measurement, new_work,
+    O_ERROR,
+    O_MARGIN,
+    O_REWARD,
+    STATUS_OK,
+    TERMINATION,
+    CoreArrays,
+    control_step,
+    initial_measurement,
+    new_work,
 )
-from hydro_env.measurement import MEASUREMENT_FIELDS, M_Y, N_MEAS
+from hydro_env.measurement import M_Y, MEASUREMENT_FIELDS, N_MEAS
 from hydro_env.observation import N_OBS, OBS_LIMIT, learner_observation
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario

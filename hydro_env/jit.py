@@ -6,11 +6,30 @@ plain Python, e.g. for debugging; results are the same, only slower.
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
 import numba
 
 _DISABLED = os.environ.get("HYDROSERVO_DISABLE_JIT", "0") == "1"
+
+
+def _source_hash() -> str:
+    """Hash of every kernel source file: numba's cache does not see edits to a callee in another
+    file, so each version of the sources gets a cache directory of its own."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha1(numba.__version__.encode())
+    for pkg in ("hydro_env", "agents"):
+        for f in sorted((root / pkg).glob("*.py")):
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+if "NUMBA_CACHE_DIR" not in os.environ:
+    _base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hydroservo"
+    numba.config.CACHE_DIR = str(_base / f"numba-{_source_hash()}")
 
 
 def njit(func=None, **kwargs):

@@ -36,7 +36,7 @@ def example1(**kw: object) -> Scenario:
         reference=SineReference(0.5, PI),
         bounds=sine_bounds((1.0, 0.2, 0.5 * PI), (0.9, 0.2, PI)),
         disturbance=PAPER_DISTURBANCE, y0=0.0, duration=10.0, u_max=1000.0,
-        error_scale=1e-3, steady_window=(2.0, 10.0),
+        control_period=1e-4, substep=1e-4, error_scale=1e-3, steady_window=(4.0, 10.0),
         description="Paper Example 1: C1-C5 and C2, no noise, no saturation, x1(0) = 0 m.",
     ).with_overrides(**kw)
 
@@ -53,7 +53,7 @@ def example2(**kw: object) -> Scenario:
         reference=SineReference(0.2, 0.5 * PI),
         bounds=sine_bounds((0.7, 0.2, 0.5 * PI), (0.6, 0.2, PI)),
         disturbance=PAPER_DISTURBANCE, y0=0.1, duration=6.0, u_max=1000.0,
-        error_scale=1e-3, steady_window=(2.0, 6.0),
+        control_period=1e-4, substep=1e-4, error_scale=1e-3, steady_window=(2.0, 6.0),
         description="Paper Example 2: convergence by tP = 1 s from several x1(0) (default 0.1 m).",
     ).with_overrides(**kw)
 

@@ -1,0 +1,241 @@
+"""C1: command-filtered adaptive prescribed-time control (paper section 3.3), and its ablations.
+
+C3, C4 and C5 are configurations of this one controller (:func:`c3_params` etc.):
+C3 = C1 with p = 1; C4 = C3 without the smooth robust (chi) terms; C5 = C4 without the auxiliary
+(filter-error compensating) system. Laws, with g1 = g2 = 1 (section 3.3; the example listing's
+alpha1 with a "mu1 chi1" term and no mu2 contradicts it and is not used):
+
+    z1 = zeta - alpha0, z2 = x2 - a2f, z3 = x3 - a3f, v_i = z_i - iota_i, s_i = p v_i
+    alpha1 = (-k1 s1 + dalpha0 - kap1 p iota1 - mu1 nu1 - mu2) / mu1
+    alpha2 = -k2 s2 + da2f - mu1 v1 - mu1 iota1 - chi2 - kap2 p iota2 - nu2
+    u      = (-k3 s3 + da3f + xi3 - v2 - iota2 - chi3 - kap3 p iota3) / g3
+    da_jf  = -w_j p^k eps_j,  eps_j = a_jf - alpha_{j-1}
+    diota1 = -kap1 p iota1 + mu1 (iota2 + eps2) - mu1 nu1
+    diota2 = -kap2 p iota2 + (iota3 + eps3) - mu1 iota1 - nu2
+    diota3 = -kap3 p iota3 - iota2
+    nu1 = iota1 N1^2 / (iota1 N1 tanh(iota1 mu1 / w1) + w1 / mu1), nu2 = iota2 N2^2 / (iota2 N2 tanh(iota2 / w2) + w2)
+    dN1 = g11 p^2 mu1 |iota1| - s11 p N1,  dN2 = g21 p^2 |iota2| - s21 p N2
+    varpi_j = s_j |f_j|^2 / (s_j |f_j| tanh(s_j / l) + l),  f2 = [x2, 1], f3 = [x3, 1]
+    chi_j = s_j varpi_j^2 M_j^2 / (s_j varpi_j M_j tanh(s_j varpi_j / l) + l)
+    dM_j = gam_j p varpi_j s_j - sig_j p M_j,  w_i(t) = 80 / (1 + t), l(t) = 50 / (1 + t)
+
+Then dv1 = mu1 v2 - k1 s1, dv2 = v3 - k2 s2 - mu1 v1 - chi2 + (uncertainty) and dv3 = -k3 s3 - v2 -
+chi3 + (uncertainty): the cross terms cancel in the Lyapunov derivative (tests/test_c1.py checks it
+numerically).
+
+Choices the paper leaves open, documented in the README:
+- kap1 = kap2 = kap3 = 5 (not given in the paper).
+- Filter exponent k = 1 (section 3.3; the example listing has k = 2, selectable). With k = 2 the
+  filters' 3000 rad/s pole after tP passes Example 3's measurement noise into da3f and C1's command
+  chatters at the +-10 V saturation (mean |u| 9 V against 0.3 V with k = 1).
+- Filters start at their inputs (a2f(0) = alpha1(0), a3f(0) = alpha2(0)), estimates at 0.
+- States advance by the exact solution over each 1 ms period (agents/integrators.py).
+- g3 is evaluated with pressure drops floored at ``min_drop`` (1e-3 (Ps - Pr)) so u stays finite
+  when a chamber reaches Pr or Ps, and |u| is limited to ``u_limit`` (1000 V, far above anything
+  physical: the environment's +-u_max saturation is the real limit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.barrier_transform import clamp_inside, zeta_mu
+from agents.integrators import exp_step, filter_step
+from agents.prescribed_time import prescribed_time
+from hydro_env.jit import njit
+from hydro_env.measurement import M_DF1, M_DF2, M_DYD, M_F1, M_F2, M_P1, M_P2, M_T, M_V, M_Y, M_YD
+from hydro_env.normal_form import g3_of, x3_of, xi3_of
+from hydro_env.params import P_PR, P_PS
+from hydro_env.validation import check_nonnegative, check_positive, check_range
+
+# parameter layout
+(K_TP, K_ETA, K_BF, K_K1, K_K2, K_K3, K_KAP1, K_KAP2, K_KAP3, K_GAM2, K_GAM3, K_SIG2, K_SIG3,
+ K_G11, K_G21, K_S11, K_S21, K_W2, K_W3, K_FEXP, K_WNUM, K_LNUM, K_USE_PT, K_USE_ROBUST,
+ K_USE_AUX, K_MINDROP, K_ULIM) = range(27)
+N_C1_PARAMS = 27
+# state layout: integrated states, then diagnostics written at every call
+(S_INIT, S_A2F, S_A3F, S_I1, S_I2, S_I3, S_N1, S_N2, S_M2, S_M3,
+ S_EPS2, S_EPS3, S_Z1, S_Z2, S_Z3, S_ALPHA1, S_ALPHA2, S_P, S_CHI2, S_CHI3, S_NUM) = range(21)
+N_C1_STATE = 21
+
+
+@dataclass(frozen=True)
+class C1Params:
+    """Gains of C1 (paper Example 1 values as defaults). Times in s, rates in 1/s."""
+
+    t_p: float = 1.0
+    eta: float = 1.0
+    bf: float = 0.1
+    k1: float = 5.0
+    k2: float = 25.0
+    k3: float = 30.0
+    kap1: float = 5.0
+    kap2: float = 5.0
+    kap3: float = 5.0
+    gam2: float = 50.0
+    gam3: float = 200.0
+    sig2: float = 0.005
+    sig3: float = 0.05
+    g11: float = 30.0
+    g21: float = 30.0
+    s11: float = 1.0
+    s21: float = 1.0
+    w2: float = 30.0
+    w3: float = 20.0
+    filter_exponent: float = 1.0
+    w_num: float = 80.0
+    l_num: float = 50.0
+    prescribed_time: bool = True
+    robust: bool = True
+    auxiliary: bool = True
+    min_drop_fraction: float = 1e-3
+    u_limit: float = 1000.0
+    name: str = "C1"
+
+    def __post_init__(self) -> None:
+        for f in ("t_p", "eta", "bf", "k1", "k2", "k3", "w2", "w3", "w_num", "l_num", "u_limit"):
+            object.__setattr__(self, f, check_positive(f, getattr(self, f)))
+        for f in ("kap1", "kap2", "kap3", "gam2", "gam3", "sig2", "sig3", "g11", "g21", "s11", "s21"):
+            object.__setattr__(self, f, check_nonnegative(f, getattr(self, f)))
+        check_range("filter_exponent", self.filter_exponent, 0.0, 4.0)
+        check_range("min_drop_fraction", self.min_drop_fraction, 1e-9, 0.5)
+
+    def replace(self, **kw: object) -> C1Params:
+        return dataclasses.replace(self, **kw)
+
+    def to_array(self) -> np.ndarray:
+        vals = [self.t_p, self.eta, self.bf, self.k1, self.k2, self.k3, self.kap1, self.kap2,
+                self.kap3, self.gam2, self.gam3, self.sig2, self.sig3, self.g11, self.g21, self.s11,
+                self.s21, self.w2, self.w3, self.filter_exponent, self.w_num, self.l_num,
+                float(self.prescribed_time), float(self.robust), float(self.auxiliary),
+                self.min_drop_fraction, self.u_limit]
+        return np.array(vals, dtype=np.float64)
+
+
+def c1_params(**kw: object) -> C1Params:
+    return C1Params(**kw)
+
+
+def c3_params(**kw: object) -> C1Params:
+    """C3: C1 without the prescribed-time function (p = 1)."""
+    return C1Params(prescribed_time=False, name="C3").replace(**kw)
+
+
+def c4_params(**kw: object) -> C1Params:
+    """C4: C3 without the smooth robust terms (chi = 0, M frozen; the paper's gam = sig = 0)."""
+    return C1Params(prescribed_time=False, robust=False, name="C4").replace(**kw)
+
+
+def c5_params(**kw: object) -> C1Params:
+    """C5: C4 without the auxiliary system (iota = nu = 0, kap = 0)."""
+    return C1Params(prescribed_time=False, robust=False, auxiliary=False, name="C5").replace(**kw)
+
+
+@njit
+def _nu(iota, n_hat, w):
+    # nu = iota N^2 / (iota N tanh(iota / w) + w): the robust term of the auxiliary system
+    return iota * n_hat * n_hat / (iota * n_hat * math.tanh(iota / w) + w)
+
+
+@njit
+def _smooth(s, fnorm, m_hat, lt):
+    """(varpi, chi) of the smooth robust term for error s, regressor norm |f| and estimate M."""
+    varpi = s * fnorm * fnorm / (s * fnorm * math.tanh(s / lt) + lt)
+    sv = s * varpi
+    chi = sv * varpi * m_hat * m_hat / (sv * m_hat * math.tanh(sv / lt) + lt)
+    return varpi, chi
+
+
+@njit
+def c1_step(meas, nom, k, st, dt):
+    """One control period of C1/C3/C4/C5: returns the voltage (unsaturated) and advances st."""
+    t = meas[M_T]
+    if k[K_USE_PT] > 0.5:
+        p, _ = prescribed_time(t, k[K_TP], k[K_ETA], k[K_BF])
+    else:
+        p = 1.0
+    aux = k[K_USE_AUX] > 0.5
+    robust = k[K_USE_ROBUST] > 0.5
+    f1, df1, f2, df2 = meas[M_F1], meas[M_DF1], meas[M_F2], meas[M_DF2]
+    y = clamp_inside(meas[M_Y], f1, f2)
+    x2 = meas[M_V]
+    x3 = x3_of(meas[M_P1], meas[M_P2], nom)
+    zeta, mu1, mu2 = zeta_mu(y, f1, df1, f2, df2)
+    yd, dyd = meas[M_YD], meas[M_DYD]
+    alpha0, mu1d, mu2d = zeta_mu(yd, f1, df1, f2, df2)
+    dalpha0 = mu1d * dyd + mu2d
+    w_t = k[K_WNUM] / (1.0 + t)
+    l_t = k[K_LNUM] / (1.0 + t)
+    pk = p ** k[K_FEXP]
+
+    i1, i2, i3 = (st[S_I1], st[S_I2], st[S_I3]) if aux else (0.0, 0.0, 0.0)
+    n1, n2 = st[S_N1], st[S_N2]
+    kap1, kap2, kap3 = (k[K_KAP1], k[K_KAP2], k[K_KAP3]) if aux else (0.0, 0.0, 0.0)
+
+    # step 1
+    z1 = zeta - alpha0
+    v1 = z1 - i1
+    s1 = p * v1
+    nu1 = _nu(i1, n1, w_t / mu1) if aux else 0.0
+    alpha1 = (-k[K_K1] * s1 + dalpha0 - kap1 * p * i1 - mu1 * nu1 - mu2) / mu1
+    if st[S_INIT] < 0.5:
+        st[S_A2F] = alpha1
+    a2f = st[S_A2F]
+    eps2 = a2f - alpha1
+    a2f_new, da2f = filter_step(a2f, alpha1, k[K_W2] * pk, dt)
+
+    # step 2
+    z2 = x2 - a2f
+    v2 = z2 - i2
+    s2 = p * v2
+    nu2 = _nu(i2, n2, w_t) if aux else 0.0
+    if robust:
+        varpi2, chi2 = _smooth(s2, math.sqrt(x2 * x2 + 1.0), st[S_M2], l_t)
+    else:
+        varpi2, chi2 = 0.0, 0.0
+    alpha2 = (-k[K_K2] * s2 + da2f - mu1 * v1 - mu1 * i1 - chi2 - kap2 * p * i2 - nu2)
+    if st[S_INIT] < 0.5:
+        st[S_A3F] = alpha2
+        st[S_INIT] = 1.0
+    a3f = st[S_A3F]
+    eps3 = a3f - alpha2
+    a3f_new, da3f = filter_step(a3f, alpha2, k[K_W3] * pk, dt)
+
+    # step 3
+    z3 = x3 - a3f
+    v3 = z3 - i3
+    s3 = p * v3
+    if robust:
+        varpi3, chi3 = _smooth(s3, math.sqrt(x3 * x3 + 1.0), st[S_M3], l_t)
+    else:
+        varpi3, chi3 = 0.0, 0.0
+    num = -k[K_K3] * s3 + da3f + xi3_of(y, x2, nom) - v2 - i2 - chi3 - kap3 * p * i3
+    min_drop = k[K_MINDROP] * (nom[P_PS] - nom[P_PR])
+    g3 = g3_of(num, y, meas[M_P1], meas[M_P2], nom, min_drop)
+    u = num / g3
+    ulim = k[K_ULIM]
+    if not math.isfinite(u):
+        u = 0.0
+    u = min(max(u, -ulim), ulim)
+
+    # advance the controller's own states over dt (exact for the held right-hand sides)
+    st[S_A2F] = a2f_new
+    st[S_A3F] = a3f_new
+    if aux:
+        st[S_I1] = exp_step(i1, kap1 * p, mu1 * (i2 + eps2) - mu1 * nu1, dt)
+        st[S_I2] = exp_step(i2, kap2 * p, (i3 + eps3) - mu1 * i1 - nu2, dt)
+        st[S_I3] = exp_step(i3, kap3 * p, -i2, dt)
+        st[S_N1] = exp_step(n1, k[K_S11] * p, k[K_G11] * p * p * mu1 * abs(i1), dt)
+        st[S_N2] = exp_step(n2, k[K_S21] * p, k[K_G21] * p * p * abs(i2), dt)
+    if robust:
+        st[S_M2] = exp_step(st[S_M2], k[K_SIG2] * p, k[K_GAM2] * p * varpi2 * s2, dt)
+        st[S_M3] = exp_step(st[S_M3], k[K_SIG3] * p, k[K_GAM3] * p * varpi3 * s3, dt)
+    st[S_EPS2], st[S_EPS3] = eps2, eps3
+    st[S_Z1], st[S_Z2], st[S_Z3] = z1, z2, z3
+    st[S_ALPHA1], st[S_ALPHA2], st[S_P] = alpha1, alpha2, p
+    st[S_CHI2], st[S_CHI3], st[S_NUM] = chi2, chi3, num
+    return u

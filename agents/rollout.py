@@ -1,0 +1,120 @@
+"""Closed-loop batch rollouts: the environment's core and a scripted controller in one compiled loop.
+
+Bit-for-bit the same arithmetic as running the controller as a policy on ``HydroServo-v0``: the same
+``control_step`` kernel, the same saturation ``clip(u / u_max, -1, 1) * u_max``, and the same noise
+stream when the normals come from the environment's generator (:func:`env_normals`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.controller import ScriptedController, controller_step
+from hydro_env.core import O_ERROR, CoreArrays, control_step, observe
+from hydro_env.dynamics import STATUS_OK
+from hydro_env.jit import njit
+from hydro_env.scenario import Scenario
+
+# logged columns
+L_T, L_Y, L_V, L_P1, L_P2, L_YD, L_F1, L_F2, L_U, L_UCMD, L_E = range(11)
+N_LOG = 11
+
+
+@njit
+def _rollout(kind, cparams, cstate, nominal, dt, n_steps, x, n_sub, h, plant, dist, noise, ref,
+             bnd, u_max, error_scale, normals, log, diag):
+    work = np.zeros((7, x.shape[0]))
+    meas = np.zeros(12)
+    out = np.zeros(3)
+    observe(0.0, x, normals[0], noise, ref, bnd, meas)
+    status = STATUS_OK
+    n = 0
+    for k in range(n_steps):
+        t = k * dt
+        u_cmd = controller_step(kind, meas, nominal, cparams, cstate, dt)
+        a = min(max(u_cmd / u_max, -1.0), 1.0)
+        u = a * u_max
+        for j in range(diag.shape[1]):
+            diag[k, j] = cstate[j]
+        log[k, 0] = t
+        log[k, 1] = x[0]
+        log[k, 2] = x[1]
+        log[k, 3] = x[2]
+        log[k, 4] = x[3]
+        log[k, 5] = meas[4]
+        log[k, 6] = meas[7]
+        log[k, 7] = meas[9]
+        log[k, 8] = u
+        log[k, 9] = u_cmd
+        log[k, 10] = x[0] - meas[4]
+        status = control_step(t, x, u, n_sub, h, plant, dist, work, normals[k + 1], noise, ref,
+                              bnd, meas, error_scale, out)
+        n = k + 1
+        if status != STATUS_OK:
+            break
+    # final sample
+    log[n, 0] = n * dt
+    log[n, 1] = x[0]
+    log[n, 2] = x[1]
+    log[n, 3] = x[2]
+    log[n, 4] = x[3]
+    log[n, 5] = meas[4]
+    log[n, 6] = meas[7]
+    log[n, 7] = meas[9]
+    log[n, 8] = log[n - 1, 8]
+    log[n, 9] = log[n - 1, 9]
+    log[n, 10] = out[O_ERROR] if n > 0 else x[0] - meas[4]
+    for j in range(diag.shape[1]):
+        diag[n, j] = cstate[j]
+    return status, n
+
+
+@dataclass
+class Trajectory:
+    """A rollout's samples at the control period: columns L_*, controller diagnostics, status."""
+
+    log: np.ndarray
+    diag: np.ndarray
+    status: int
+    n_steps: int
+    controller: str
+
+    def __getitem__(self, col: int) -> np.ndarray:
+        return self.log[: self.n_steps + 1, col]
+
+    @property
+    def violated(self) -> bool:
+        return self.status == 2
+
+
+def env_normals(sc: Scenario, n_steps: int, seed: int | None) -> np.ndarray:
+    """The standard normals HydroServo-v0 would draw for ``reset(seed=seed)`` then n_steps steps."""
+    normals = np.zeros((n_steps + 1, 4))
+    if sc.noise.is_noisy:
+        from gymnasium.utils import seeding
+
+        rng, _ = seeding.np_random(seed)
+        for k in range(n_steps + 1):
+            normals[k] = rng.standard_normal(4)
+    return normals
+
+
+def rollout(controller: ScriptedController, sc: Scenario, *, seed: int | None = 0,
+            y0: float | None = None, duration: float | None = None) -> Trajectory:
+    """Run ``controller`` on scenario ``sc`` from reset; returns the logged trajectory."""
+    core = CoreArrays.from_scenario(sc, y0=y0)
+    n_steps = core.n_steps if duration is None else int(round(duration / core.dt))
+    controller.reset()
+    normals = env_normals(sc, n_steps, seed)
+    log = np.zeros((n_steps + 1, N_LOG))
+    diag = np.zeros((n_steps + 1, controller.state.shape[0]))
+    x = core.x0.copy()
+    status, n = _rollout(controller.kind, controller.params, controller.state, controller.nominal,
+                         core.dt, n_steps, x, core.n_sub, core.h, core.plant, core.dist, core.noise,
+                         core.ref, core.bounds, core.u_max, core.error_scale, normals, log, diag)
+    return Trajectory(log, diag, int(status), int(n), controller.name)
+
+
+
