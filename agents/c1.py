@@ -13,7 +13,8 @@ alpha1 with a "mu1 chi1" term and no mu2 contradicts it and is not used):
     diota1 = -kap1 p iota1 + mu1 (iota2 + eps2) - mu1 nu1
     diota2 = -kap2 p iota2 + (iota3 + eps3) - mu1 iota1 - nu2
     diota3 = -kap3 p iota3 - iota2
-    nu1 = iota1 N1^2 / (iota1 N1 tanh(iota1 mu1 / w1) + w1 / mu1), nu2 = iota2 N2^2 / (iota2 N2 tanh(iota2 / w2) + w2)
+    nu1 = iota1 N1^2 / (iota1 N1 tanh(iota1 mu1 / w1) + w1 / mu1)
+    nu2 = iota2 N2^2 / (iota2 N2 tanh(iota2 / w2) + w2)
     dN1 = g11 p^2 mu1 |iota1| - s11 p N1,  dN2 = g21 p^2 |iota2| - s21 p N2
     varpi_j = s_j |f_j|^2 / (s_j |f_j| tanh(s_j / l) + l),  f2 = [x2, 1], f3 = [x3, 1]
     chi_j = s_j varpi_j^2 M_j^2 / (s_j varpi_j M_j tanh(s_j varpi_j / l) + l)
