@@ -14,17 +14,17 @@ As listed in the paper (signs restored so that each law drives its error toward 
     u      = -s3 (k13 + beta + b3 tau3 + c3 chi13 + z2^2) / g3
     da_jf  = -w_j eps_j
 
-The reading that works, and why (each choice is a keyword of :class:`C2Params`, so the literal
-reading can be run too; see experiments/reproduce_paper.py and the README):
+The reading that works, and why (each choice is a keyword of :class:`C2Params`; the literal
+reading and each choice alone are run by experiments/reproduce_paper.py into variants.json):
 
-1. ``scale_by_g3=True``: the last law is divided by the nominal g3, as in C1. Literally (u in volts
-   from an acceleration error), the loop gain g3 k13 is about 150 * 30 = 4500 rad/s, which a 1 ms
-   zero-order hold cannot sample (a discrete pole outside the unit circle from t = 0).
-2. ``filter_gain_growth=True``: the command-filter bandwidths grow with the same p1 as the gains,
-   w_j p1. With fixed w2 = 30 and w3 = 20 rad/s inside loops whose gains grow to k p1 = 50 and 250
-   rad/s, the phase margin is gone by the time p1 reaches its cap and the loop diverges near
-   t = 2.6 s (the divergence seen in the spec's trial). Growing the filters with p1 keeps each filter
-   faster than the loop it sits in, which is what ref. [33]'s time-varying gain requires.
+1. ``filter_exponent=2``: the command-filter bandwidths grow with the gain, w_j p1^2 (C1's example
+   listing uses the same p^2 growth). With the literal fixed w2 = 30, w3 = 20 rad/s inside loops
+   whose gains grow to k12 p1 = 250 rad/s, the filters' phase lag destabilises the loop once p1 has
+   grown: Example 1 leaves its bounds at t = 3.5 s. With w_j p1 the velocity loop (gain 250 rad/s,
+   filter 200 rad/s, x3 loop 300 rad/s) has no phase margin left and chatters at the 1000 V guard.
+2. ``scale_by_g3=True``: the last law is divided by the nominal g3, as C1's is. Literally (volts
+   from an acceleration error) the loop gain is about g3 k13 p1 ~ 150 * 30 * 10 rad/s: the
+   tracking still converges at a 0.1 ms period but the command chatters at the 1000 V guard.
 3. p1 saturates at p1_max = 10 (Remark 3).
 """
 
