@@ -152,18 +152,36 @@ class HydroServoEnv(gym.Env):
         a_sat = min(max(a, -1.0), 1.0)
         c = self.core
         u = a_sat * c.u_max
-        t = self._k * c.dt
         self._draw_normals()
-        status = control_step(t, self._x, u, c.n_sub, c.h, c.plant, c.dist, self._work,
-                              self._normals, c.noise, c.ref, c.bounds, self._meas, c.error_scale,
-                              self._out)
-        self._k += 1
+        status = control_step(self._k * c.dt, self._x, u, c.n_sub, c.h, c.plant, c.dist,
+                              self._work, self._normals, c.noise, c.ref, c.bounds, self._meas,
+                              c.error_scale, self._out)
         self._prev_action = a_sat
-        reward = float(self._out[O_REWARD])
+        return self.finish_periods(1, status, float(self._out[O_REWARD]), u, a * c.u_max)
+
+    # ------------------------------------------------------------------ for fused callers
+    def block_normals(self, n: int) -> np.ndarray:
+        """Standard normals for the next n periods, drawn exactly as n calls of step() would."""
+        if self.core.noisy:
+            return self.np_random.standard_normal((n, 4))
+        return np.zeros((n, 4))
+
+    def finish_periods(self, n: int, status: int, reward_sum: float, u: float, u_requested: float):
+        """Book-keeping after n control periods were advanced on this env's arrays (by step() or by
+        a compiled caller such as agents.residual): time, episode end, penalty, info, observation.
+
+        The reward returned is reward_sum / n (the mean per period), penalty included on a violation.
+        """
+        if self._done:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        c = self.core
+        self._k += n
+        reward = reward_sum / n
         terminated = status != STATUS_OK
         truncated = (not terminated) and self._k >= c.n_steps
-        info = {"error": float(self._out[O_ERROR]), "u": u, "u_requested": a * c.u_max,
-                "saturated": a != a_sat, "t": self._k * c.dt, "margin": float(self._out[O_MARGIN])}
+        info = {"error": float(self._out[O_ERROR]), "u": u, "u_requested": u_requested,
+                "saturated": u != u_requested, "t": self._k * c.dt,
+                "margin": float(self._out[O_MARGIN])}
         if terminated:
             reward -= self.scenario.termination_penalty
             info["termination"] = TERMINATION[status]
