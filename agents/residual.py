@@ -1,0 +1,191 @@
+"""Residual learning on top of C1, as a Gymnasium wrapper of HydroServo-v0.
+
+C1 runs every control period (1 ms) on the raw measurement; the agent decides every
+``agent_period`` (10 ms by default) and its action a in [-1, 1] is held in between. Channels:
+
+- ``"voltage"``: u = sat(u_C1 + s a), s = ``authority_V``. ``authority_V="auto"`` measures the
+  mean |u| that C1 itself uses in the scenario's steady window (one noise-seeded rollout) and takes
+  ``authority_factor`` times it: in Example 3 that is tenths of a volt, not volts.
+- ``"reference"``: C1 tracks yd + d, d = a smooth, bounded correction: the held target D a passes
+  through a critically damped second-order filter (``ref_filter_hz``), so d, dd/dt and d2d/dt2 are
+  continuous and C1 gets their exact values. The target is clipped so that yd + d stays at least
+  ``ref_bound_margin`` (a fraction of F1 + F2) inside the bounds. C1's constraint guarantee then
+  carries over: it holds for any reference strictly inside the bounds with bounded first
+  derivative, as long as C1 itself is feasible (the pressure-limited acceleration suffices).
+- ``"none"``: no base controller, u = u_max a (pure SAC on the same environment and decision rate).
+
+a = 0 gives C1 exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0). The observation is
+the environment's (see hydro_env.observation) plus four features: symlog(u_C1 / s) (the base action),
+the previous agent action, d / D and the correction rate dd / (D w_f). Reward: the mean of the
+environment's rewards over the agent period (the termination penalty included).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agents.controller import KIND_C1, ScriptedController, controller_step, make_controller
+from hydro_env.core import O_REWARD, control_step
+from hydro_env.dynamics import STATUS_OK
+from hydro_env.env import HydroServoEnv, validate_action
+from hydro_env.jit import njit
+from hydro_env.measurement import M_DDYD, M_DYD, M_F1, M_F2, M_YD
+from hydro_env.observation import OBS_LIMIT, symlog
+from hydro_env.scenario import Scenario
+from hydro_env.validation import check_choice, check_positive, check_range
+
+CHANNELS = ("voltage", "reference", "none")
+N_EXTRA = 4
+
+
+def c1_command_scale(scenario: Scenario, seed: int = 12345) -> float:
+    """Mean |u| [V] that C1 applies over the scenario's steady window (one rollout, noise seeded)."""
+    from agents.rollout import L_T, L_U, rollout
+
+    tr = rollout(make_controller("C1", scenario), scenario, seed=seed)
+    t = tr[L_T]
+    sel = (t >= scenario.steady_window[0]) & (t <= scenario.steady_window[1])
+    u = np.abs(tr[L_U][sel]) if np.any(sel) else np.abs(tr[L_U])
+    return float(max(u.mean(), 1e-3))
+
+
+class ResidualEnv(gym.Wrapper):
+    """C1 + a learned residual on HydroServo-v0 (see the module docstring for the channels)."""
+
+    def __init__(self, env: gym.Env, channel: str = "voltage", agent_period: float = 0.01,
+                 authority_V: float | str = "auto", authority_factor: float = 1.0,
+                 ref_amplitude: float | None = None, ref_filter_hz: float = 5.0,
+                 ref_bound_margin: float = 0.05) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        if not isinstance(base, HydroServoEnv):
+            raise TypeError(f"ResidualEnv wraps HydroServo-v0, got {type(base).__name__}")
+        self.base_env: HydroServoEnv = base
+        sc = base.scenario
+        self.channel = check_choice("channel", channel, CHANNELS)
+        dt = sc.control_period
+        ratio = check_positive("agent_period", agent_period) / dt
+        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(f"agent_period = {agent_period!r} must be a positive multiple of the "
+                             f"control period {dt} s")
+        self.hold = int(round(ratio))
+        self.agent_period = self.hold * dt
+        self.c1: ScriptedController = make_controller("C1", sc)
+        if authority_V == "auto":
+            factor = check_range("authority_factor", authority_factor, 1e-3, 1e3)
+            self.authority_V = factor * c1_command_scale(sc) if channel == "voltage" else 0.0
+        else:
+            self.authority_V = check_range("authority_V", authority_V, 0.0, sc.u_max, low_open=True)
+        self.u_scale = self.authority_V if channel == "voltage" else sc.u_max
+        # the reference correction's size: by default ten times the error scale (1 mm in example3)
+        self.ref_amplitude = check_positive(
+            "ref_amplitude", 10.0 * sc.error_scale if ref_amplitude is None else ref_amplitude)
+        self.ref_omega = 2.0 * math.pi * check_range("ref_filter_hz", ref_filter_hz, 0.1, 100.0)
+        self.ref_bound_margin = check_range("ref_bound_margin", ref_bound_margin, 0.0, 0.45)
+        n = base.observation_space.shape[0] + N_EXTRA
+        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(n,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self._d = np.zeros(2)  # reference correction d [m] and its rate [m/s]
+        self._scratch = np.zeros(1)
+        self._prev_a = 0.0
+        self._u_base = 0.0
+        self._dt = dt
+
+    def _observation(self, base_obs: np.ndarray) -> np.ndarray:
+        extra = np.array([symlog(self._u_base / self.u_scale) if self.channel != "none" else 0.0,
+                          self._prev_a, self._d[0] / self.ref_amplitude,
+                          self._d[1] / (self.ref_amplitude * self.ref_omega)])
+        return np.clip(np.concatenate([base_obs, extra]), -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+    # ----------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.c1.reset()
+        self._d[:] = 0.0
+        self._prev_a = 0.0
+        self._u_base = 0.0
+        return self._observation(obs), info
+
+    def step(self, action: Any):
+        a = min(max(float(validate_action(action)[0]), -1.0), 1.0)
+        env = self.base_env
+        c = env.core
+        normals = env.block_normals(self.hold)
+        status, n, rsum, u, u_req = _residual_block(
+            CHANNEL_CODE[self.channel], a, self.hold, env._k, c.n_steps, c.dt, env._x, c.n_sub, c.h, c.plant,
+            c.dist, env._work, normals, c.noise, c.ref, c.bounds, env._meas, c.error_scale, env._out,
+            c.u_max, self.c1.params, self.c1.state, self.c1.nominal, self.authority_V,
+            self.ref_amplitude, self.ref_omega, self.ref_bound_margin, self._d, self._scratch)
+        self._u_base = float(self._scratch[0])
+        env._prev_action = min(max(u_req / c.u_max, -1.0), 1.0)
+        obs, reward, terminated, truncated, info = env.finish_periods(n, status, rsum, u, u_req)
+        self._prev_a = a
+        info["u_base"] = self._u_base
+        info["reference_correction"] = float(self._d[0])
+        return self._observation(obs), reward, terminated, truncated, info
+
+
+CHANNEL_CODE = {"voltage": 0, "reference": 1, "none": 2}
+
+
+@njit
+def _residual_block(channel, a, hold, k0, k_end, dt, x, n_sub, h, plant, dist, work, normals, noise, ref,
+                    bnd, meas, error_scale, out, u_max, cparams, cstate, nominal, authority,
+                    ref_amp, w, margin_frac, dstate, scratch):
+    """Advance ``hold`` control periods of C1 + residual on the env's arrays, in one compiled call.
+
+    Stops early on a violation or at the episode's last period k_end. Returns (status, periods
+    done, reward sum, last applied u, last requested u); the same kernels
+    as HydroServoEnv.step (control_step) and the batch rollouts (controller_step).
+    """
+    shaped = np.empty(meas.shape[0])
+    status = STATUS_OK
+    rsum = 0.0
+    u = 0.0
+    u_req = 0.0
+    n = 0
+    for j in range(hold):
+        if channel == 2:
+            u_base = 0.0
+            u_req = a * u_max
+        else:
+            shaped[:] = meas
+            if channel == 1:
+                f1, f2, yd = meas[M_F1], meas[M_F2], meas[M_YD]
+                m = margin_frac * (f1 + f2)
+                target = min(max(a * ref_amp, -f1 + m - yd), f2 - m - yd)
+                d, dd = dstate[0], dstate[1]
+                ddd = w * w * (target - d) - 2.0 * w * dd
+                shaped[M_YD] += d
+                shaped[M_DYD] += dd
+                shaped[M_DDYD] += ddd
+                # semi-implicit Euler: stable for w dt < 2 (0.03 at 5 Hz and 1 ms)
+                dd += ddd * dt
+                dstate[0] = d + dd * dt
+                dstate[1] = dd
+            u_base = controller_step(KIND_C1, shaped, nominal, cparams, cstate, dt)
+            u_req = u_base + (a * authority if channel == 0 else 0.0)
+        u = min(max(u_req / u_max, -1.0), 1.0) * u_max
+        scratch[0] = u_base
+        status = control_step((k0 + j) * dt, x, u, n_sub, h, plant, dist, work, normals[j], noise,
+                              ref, bnd, meas, error_scale, out)
+        rsum += out[O_REWARD]
+        n = j + 1
+        if status != STATUS_OK:
+            break
+        if k0 + n >= k_end:
+            break
+    return status, n, rsum, u, u_req
+
+
+def make_residual_env(scenario: str | Scenario = "example3", channel: str = "voltage",
+                      agent_period: float = 0.01, residual_kwargs: dict[str, Any] | None = None,
+                      **env_kwargs: Any) -> ResidualEnv:
+    """``gym.make("HydroServo-v0", scenario=..., **env_kwargs)`` wrapped in a ResidualEnv."""
+    env = gym.make("HydroServo-v0", scenario=scenario, **env_kwargs)
+    return ResidualEnv(env, channel=channel, agent_period=agent_period, **(residual_kwargs or {}))
