@@ -30,7 +30,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.controller import KIND_C1, ScriptedController, controller_step, make_controller
-from hydro_env.core import O_REWARD, control_step
+from hydro_env.core import O_ERROR, O_REWARD, control_step
 from hydro_env.dynamics import STATUS_OK
 from hydro_env.env import HydroServoEnv, validate_action
 from hydro_env.jit import njit
@@ -59,7 +59,7 @@ class ResidualEnv(gym.Wrapper):
 
     def __init__(self, env: gym.Env, channel: str = "voltage", agent_period: float = 0.01,
                  authority_V: float | str = "auto", authority_factor: float = 1.0,
-                 ref_amplitude: float | None = None, ref_filter_hz: float = 5.0,
+                 ref_amplitude: float | None = None, ref_filter_hz: float = 2.0,
                  ref_bound_margin: float = 0.05) -> None:
         super().__init__(env)
         base = env.unwrapped
@@ -82,9 +82,9 @@ class ResidualEnv(gym.Wrapper):
         else:
             self.authority_V = check_range("authority_V", authority_V, 0.0, sc.u_max, low_open=True)
         self.u_scale = self.authority_V if channel == "voltage" else sc.u_max
-        # the reference correction's size: by default ten times the error scale (1 mm in example3)
+        # the reference correction's size: by default three error scales (0.3 mm in example3)
         self.ref_amplitude = check_positive(
-            "ref_amplitude", 10.0 * sc.error_scale if ref_amplitude is None else ref_amplitude)
+            "ref_amplitude", 3.0 * sc.error_scale if ref_amplitude is None else ref_amplitude)
         self.ref_omega = 2.0 * math.pi * check_range("ref_filter_hz", ref_filter_hz, 0.1, 100.0)
         self.ref_bound_margin = check_range("ref_bound_margin", ref_bound_margin, 0.0, 0.45)
         n = base.observation_space.shape[0] + N_EXTRA
@@ -92,6 +92,8 @@ class ResidualEnv(gym.Wrapper):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._d = np.zeros(2)  # reference correction d [m] and its rate [m/s]
         self._scratch = np.zeros(1)
+        self._trace = np.zeros((self.hold, 2))
+        self.last_block = self._trace[:0]
         self._prev_a = 0.0
         self._u_base = 0.0
         self._dt = dt
@@ -120,7 +122,9 @@ class ResidualEnv(gym.Wrapper):
             CHANNEL_CODE[self.channel], a, self.hold, env._k, c.n_steps, c.dt, env._x, c.n_sub, c.h, c.plant,
             c.dist, env._work, normals, c.noise, c.ref, c.bounds, env._meas, c.error_scale, env._out,
             c.u_max, self.c1.params, self.c1.state, self.c1.nominal, self.authority_V,
-            self.ref_amplitude, self.ref_omega, self.ref_bound_margin, self._d, self._scratch)
+            self.ref_amplitude, self.ref_omega, self.ref_bound_margin, self._d, self._scratch,
+            self._trace)
+        self.last_block = self._trace[:n]  # (true error [m], applied u [V]) of each period
         self._u_base = float(self._scratch[0])
         env._prev_action = min(max(u_req / c.u_max, -1.0), 1.0)
         obs, reward, terminated, truncated, info = env.finish_periods(n, status, rsum, u, u_req)
@@ -136,7 +140,7 @@ CHANNEL_CODE = {"voltage": 0, "reference": 1, "none": 2}
 @njit
 def _residual_block(channel, a, hold, k0, k_end, dt, x, n_sub, h, plant, dist, work, normals, noise, ref,
                     bnd, meas, error_scale, out, u_max, cparams, cstate, nominal, authority,
-                    ref_amp, w, margin_frac, dstate, scratch):
+                    ref_amp, w, margin_frac, dstate, scratch, trace):
     """Advance ``hold`` control periods of C1 + residual on the env's arrays, in one compiled call.
 
     Stops early on a violation or at the episode's last period k_end. Returns (status, periods
@@ -175,6 +179,8 @@ def _residual_block(channel, a, hold, k0, k_end, dt, x, n_sub, h, plant, dist, w
         status = control_step((k0 + j) * dt, x, u, n_sub, h, plant, dist, work, normals[j], noise,
                               ref, bnd, meas, error_scale, out)
         rsum += out[O_REWARD]
+        trace[j, 0] = out[O_ERROR]
+        trace[j, 1] = u
         n = j + 1
         if status != STATUS_OK:
             break

@@ -31,17 +31,18 @@ CONTROLLER_NAMES = {"sac-residual": "SAC-residual", "sac-residual-ref": "SAC-res
                     "sac": "SAC"}
 
 
-def make_training_env(agent: str, scenario: str, agent_period: float = hp.AGENT_PERIOD_S
-                      ) -> ResidualEnv:
+def make_training_env(agent: str, scenario: str, agent_period: float = hp.AGENT_PERIOD_S,
+                      scenario_overrides: dict[str, Any] | None = None) -> ResidualEnv:
     check_choice("agent", agent, AGENTS)
     check_choice("scenario", scenario, SCENARIOS)
-    sc = make_scenario(scenario)
+    overrides = dict(scenario_overrides or {})
+    sc = make_scenario(scenario, **overrides)
     kw: dict[str, Any] = {"ref_filter_hz": hp.REFERENCE_FILTER_HZ,
                           "ref_amplitude": hp.REFERENCE_AMPLITUDE_ERROR_SCALES * sc.error_scale}
     if AGENTS[agent] == "voltage":
         kw["authority_factor"] = hp.VOLTAGE_AUTHORITY_FACTOR
     return make_residual_env(scenario, channel=AGENTS[agent], agent_period=agent_period,
-                             residual_kwargs=kw)
+                             residual_kwargs=kw, **overrides)
 
 
 def run_config(agent: str, scenario: str, timesteps: int, seed: int, env: ResidualEnv
@@ -119,12 +120,15 @@ def load_agent(run_dir: str | os.PathLike, env: ResidualEnv, scenario: str | Non
 
 def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.PathLike,
           resume: bool = False, checkpoint_every: int = 5_000, tensorboard: bool = False,
-          progress_bar: bool = True, stop_at: int | None = None) -> SAC:
+          progress_bar: bool = True, stop_at: int | None = None,
+          scenario_overrides: dict[str, Any] | None = None) -> SAC:
     """Train one agent; ``stop_at`` ends early (as an interruption would), for resume tests."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    env = make_training_env(agent, scenario)
+    env = make_training_env(agent, scenario, scenario_overrides=scenario_overrides)
     config = run_config(agent, scenario, timesteps, seed, env)
+    config["scenario_overrides"] = {k: list(v) if isinstance(v, tuple) else v
+                                    for k, v in (scenario_overrides or {}).items()}
     ckpt_dir = out / "checkpoints"
     monitored = Monitor(env, str(out / "monitor.csv"), override_existing=not resume)
     tb = str(out / "tb") if tensorboard else None

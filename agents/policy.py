@@ -1,0 +1,42 @@
+"""Scripted controllers as policies on HydroServo-v0, with Stable-Baselines3's predict() shape."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.controller import ScriptedController, make_controller
+from hydro_env.env import HydroServoEnv
+
+
+class ScriptedPolicy:
+    """Runs a scripted controller on an environment, one call per control period.
+
+    ``predict(obs, state, episode_start, deterministic)`` returns ``(action, state)`` like an SB3
+    model. The controller reads the raw SI measurement of the bound environment
+    (``env.unwrapped.measurement``), not the learner's observation, so it sees exactly what a real
+    controller would; the action is the voltage over u_max (the environment saturates it). The
+    controller is reset at ``episode_start`` (and by :meth:`reset`).
+    """
+
+    def __init__(self, controller: ScriptedController | str, env: gym.Env) -> None:
+        base = env.unwrapped
+        if not isinstance(base, HydroServoEnv):
+            raise TypeError(f"ScriptedPolicy needs a HydroServo-v0 env, got {type(base).__name__}")
+        self.env = base
+        self.controller = (make_controller(controller, base.scenario)
+                           if isinstance(controller, str) else controller)
+        self._started = False
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self._started = True
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        if not self._started or (episode_start is not None and np.any(episode_start)):
+            self.reset()
+        u = self.controller(self.env._meas)
+        return np.array([u / self.env.core.u_max], dtype=np.float64), state

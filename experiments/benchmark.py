@@ -1,0 +1,272 @@
+"""Scripted against learned: C1, PID, both C1-residual channels and pure SAC.
+
+    python -m experiments.benchmark --out DIR [--quick] [--timesteps N] [--seeds K] [--workers W]
+
+For each scenario (example3 and the friction/parameter mismatch scenario by default), every learned
+agent is trained with K seeds (0..K-1) under one budget, then every controller is evaluated on the
+same held-out evaluation seeds (10_000 + i), which training never uses (training resets with its own
+seed once and then continues that generator). Writes DIR/summary.json, DIR/benchmark.md, plots
+(learning curves, error traces on the first evaluation seed, Az with 95 % confidence intervals) and
+DIR/runs/<scenario>/<agent>/seed<S>/ (config, monitor, model). Statistics: for a learned agent the
+mean over evaluation seeds per training seed, then mean and 95 % CI (Student t) over training
+seeds; for a scripted controller the CI is over evaluation seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
+
+SCENARIOS = ("example3", "mismatch")
+LEARNED = ("sac-residual", "sac-residual-ref", "sac")
+NAMES = {"sac-residual": "SAC-residual", "sac-residual-ref": "SAC-residual-ref", "sac": "SAC"}
+SCRIPTED = ("C1", "PID")
+EVAL_SEED0 = 10_000
+QUICK_OVERRIDES = {"duration": 3.0, "steady_window": (1.5, 3.0)}
+
+
+def _train_and_eval(job: dict[str, Any]) -> dict[str, Any]:
+    """One training run and its evaluation, in a worker process."""
+    import torch
+
+    from agents import hyperparams as hp
+    from agents.evaluation import evaluate_residual, sb3_actor
+    from agents.training import make_training_env, train
+
+    torch.set_num_threads(hp.TORCH_THREADS)
+    if job["quick"]:
+        hp.RESIDUAL.update(learning_starts=100)
+        hp.PURE.update(learning_starts=100)
+        hp.RESIDUAL_ACTOR_DELAY = 100
+    t0 = time.perf_counter()
+    model = train(job["agent"], job["scenario"], job["timesteps"], job["seed"], job["dir"],
+                  checkpoint_every=0, progress_bar=False, scenario_overrides=job["overrides"])
+    train_s = time.perf_counter() - t0
+    env = make_training_env(job["agent"], job["scenario"], scenario_overrides=job["overrides"])
+    metrics, first = evaluate_residual(env, sb3_actor(model), job["eval_seeds"])
+    shutil.rmtree(Path(job["dir"]) / "checkpoints", ignore_errors=True)
+    return {**{k: job[k] for k in ("agent", "scenario", "seed")}, "train_s": train_s,
+            "metrics": metrics, "trace": {k: v.tolist() for k, v in first.items()}}
+
+
+def _scripted(name: str, scenario: str, seeds: list[int], overrides: dict[str, Any]
+              ) -> dict[str, Any]:
+    from agents.evaluation import evaluate_scripted
+
+    metrics, first = evaluate_scripted(name, scenario, seeds, **overrides)
+    return {"metrics": metrics, "trace": {k: v.tolist() for k, v in first.items()}}
+
+
+def mean_ci(values: list[float]) -> dict[str, float | None]:
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        return {"mean": None, "ci95": None}
+    if x.size == 1:
+        return {"mean": float(x[0]), "ci95": None}
+    half = stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size)
+    return {"mean": float(x.mean()), "ci95": float(half)}
+
+
+KEYS = ("Mz", "Az", "Sz", "RMSE", "mean_abs_u", "tv_u", "saturation_fraction")
+
+
+def aggregate(per_seed: list[list[dict[str, Any]]]) -> dict[str, Any]:
+    """per_seed: for each training seed (or one list per evaluation seed for scripted ones), the
+    metrics of its evaluation episodes."""
+    out: dict[str, Any] = {}
+    for key in KEYS:
+        out[key] = mean_ci([float(np.mean([m[key] for m in eps])) for eps in per_seed])
+    out["violations"] = int(sum(m["violated"] for eps in per_seed for m in eps))
+    out["seeds"] = len(per_seed)
+    return out
+
+
+def learning_curves(run_dirs: list[Path]) -> list[tuple[np.ndarray, np.ndarray]]:
+    curves = []
+    for d in run_dirs:
+        f = d / "monitor.csv"
+        if not f.exists():
+            continue
+        rows = [ln.split(",") for ln in f.read_text().splitlines()[2:] if ln.strip()]
+        if not rows:
+            continue
+        r = np.array([float(x[0]) for x in rows])
+        n = np.array([float(x[1]) for x in rows])
+        curves.append((np.cumsum(n), r / n))  # mean reward per agent step
+    return curves
+
+
+def plots(out: Path, results: dict[str, Any], traces: dict[str, dict[str, Any]],
+          run_dirs: dict[str, dict[str, list[Path]]]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    for scen, ctrls in results.items():
+        # learning curves
+        f, ax = plt.subplots(figsize=(7, 3.6))
+        for agent, dirs in run_dirs[scen].items():
+            curves = learning_curves(dirs)
+            if not curves:
+                continue
+            grid = np.linspace(0, min(c[0][-1] for c in curves), 50)
+            ys = np.array([np.interp(grid, c[0], c[1]) for c in curves])
+            m, s = ys.mean(0), ys.std(0)
+            ax.plot(grid, m, label=NAMES[agent])
+            ax.fill_between(grid, m - s, m + s, alpha=0.2)
+        ax.set_xlabel("agent steps")
+        ax.set_ylabel("mean reward per step")
+        ax.set_title(f"{scen}: learning curves (mean and +-1 sd over seeds)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        f.tight_layout()
+        name = f"learning_curves_{scen}.png"
+        atomic_write(out / name, lambda tmp, f=f: f.savefig(tmp, dpi=90, format="png"))
+        plt.close(f)
+        files.append(name)
+        # error traces
+        f, ax = plt.subplots(figsize=(7, 3.6))
+        for ctrl, tr in traces[scen].items():
+            ax.plot(tr["t"], np.array(tr["e"]) * 1e3, lw=0.8, label=ctrl)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("e = y - yd (mm)")
+        ax.set_title(f"{scen}: errors on evaluation seed {EVAL_SEED0} (learned: training seed 0)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        f.tight_layout()
+        name = f"errors_{scen}.png"
+        atomic_write(out / name, lambda tmp, f=f: f.savefig(tmp, dpi=90, format="png"))
+        plt.close(f)
+        files.append(name)
+        # Az with CI
+        f, ax = plt.subplots(figsize=(7, 3.6))
+        labels = list(ctrls)
+        means = [ctrls[c]["Az"]["mean"] for c in labels]
+        cis = [ctrls[c]["Az"]["ci95"] or 0.0 for c in labels]
+        ax.bar(labels, means, yerr=cis, capsize=4, color="tab:blue")
+        ax.set_yscale("log")
+        ax.set_ylabel("Az (m)")
+        ax.set_title(f"{scen}: Az, mean and 95 % CI")
+        f.tight_layout()
+        name = f"az_{scen}.png"
+        atomic_write(out / name, lambda tmp, f=f: f.savefig(tmp, dpi=90, format="png"))
+        plt.close(f)
+        files.append(name)
+    return files
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    b = summary["budget"]
+    lines = [f"# Benchmark: scripted against learned ({b['timesteps']} agent steps of "
+             f"{b['agent_period_s'] * 1e3:g} ms per run, {b['seeds']} training seeds, "
+             f"{b['eval_seeds']} evaluation seeds)", "",
+             f"Wall time {summary['meta']['wall_time_s']:.0f} s on {summary['meta']['machine']}.", ""]
+    fmt = lambda d: "-" if d["mean"] is None else (  # noqa: E731
+        f"{d['mean']:.3g}" + ("" if d["ci95"] is None else f" ± {d['ci95']:.2g}"))
+    for scen, ctrls in summary["scenarios"].items():
+        lines += [f"## {scen}", "",
+                  "| controller | Mz (m) | Az (m) | Sz (m) | RMSE (m) | violations | mean abs u (V) | "
+                  "TV of u (V) | at saturation | seeds |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for c, r in ctrls.items():
+            lines.append(f"| {c} | {fmt(r['Mz'])} | {fmt(r['Az'])} | {fmt(r['Sz'])} | {fmt(r['RMSE'])} | "
+                         f"{r['violations']} | {fmt(r['mean_abs_u'])} | {fmt(r['tv_u'])} | "
+                         f"{fmt(r['saturation_fraction'])} | {r['seeds']} |")
+        c1 = ctrls["C1"]["Az"]["mean"]
+        for c in ("SAC-residual", "SAC-residual-ref", "SAC"):
+            if c in ctrls and c1:
+                lines.append(f"\n{c}: Az {100 * (ctrls[c]['Az']['mean'] / c1 - 1):+.1f} % against C1.")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--quick", action="store_true", help="smoke run: tiny budget, short episodes")
+    ap.add_argument("--timesteps", type=int, default=None)
+    ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--eval-seeds", type=int, default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    a = ap.parse_args(argv)
+    timesteps = a.timesteps or (300 if a.quick else 30_000)
+    seeds = a.seeds or (1 if a.quick else 5)
+    n_eval = a.eval_seeds or (1 if a.quick else 5)
+    overrides = QUICK_OVERRIDES if a.quick else {}
+    eval_seeds = [EVAL_SEED0 + i for i in range(n_eval)]
+    from hydro_env.scenarios import SCENARIOS as ALL
+    from hydro_env.validation import check_choice
+
+    for s in a.scenarios:
+        check_choice("scenario", s, ALL)
+    t_start = time.perf_counter()
+    out: Path = a.out
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [{"agent": ag, "scenario": sc, "seed": s, "timesteps": timesteps, "quick": a.quick,
+             "dir": str(out / "runs" / sc / ag / f"seed{s}"), "eval_seeds": eval_seeds,
+             "overrides": overrides}
+            for sc in a.scenarios for ag in LEARNED for s in range(seeds)]
+    with ProcessPoolExecutor(max_workers=a.workers, mp_context=get_context("spawn")) as ex:
+        futures = [ex.submit(_train_and_eval, j) for j in jobs]
+        scripted = {(sc, c): _scripted(c, sc, eval_seeds, overrides) for sc in a.scenarios
+                    for c in SCRIPTED}
+        learned = []
+        for fut in futures:
+            r = fut.result()
+            learned.append(r)
+            print(f"trained {r['agent']} on {r['scenario']} seed {r['seed']} in {r['train_s']:.0f} s: "
+                  f"Az {np.mean([m['Az'] for m in r['metrics']]):.3e}", flush=True)
+    results: dict[str, Any] = {}
+    traces: dict[str, dict[str, Any]] = {}
+    run_dirs: dict[str, dict[str, list[Path]]] = {}
+    for sc in a.scenarios:
+        results[sc], traces[sc], run_dirs[sc] = {}, {}, {}
+        for c in SCRIPTED:
+            r = scripted[(sc, c)]
+            results[sc][c] = aggregate([[m] for m in r["metrics"]])
+            traces[sc][c] = r["trace"]
+        for ag in LEARNED:
+            rs = sorted((r for r in learned if r["scenario"] == sc and r["agent"] == ag),
+                        key=lambda r: r["seed"])
+            results[sc][NAMES[ag]] = aggregate([r["metrics"] for r in rs])
+            traces[sc][NAMES[ag]] = rs[0]["trace"]
+            run_dirs[sc][ag] = [out / "runs" / sc / ag / f"seed{r['seed']}" for r in rs]
+    from agents import hyperparams as hp
+
+    wall = time.perf_counter() - t_start
+    summary = {"budget": {"timesteps": timesteps, "seeds": seeds, "agent_period_s": hp.AGENT_PERIOD_S,
+                          "eval_seeds": n_eval},
+               "scenarios": results,
+               "meta": {"wall_time_s": wall, "quick": a.quick, "workers": a.workers,
+                        "machine": f"{platform.machine()}, {os.cpu_count()} cores, "
+                                   f"Python {platform.python_version()}",
+                        "evaluation_seeds": eval_seeds, "training_seeds": list(range(seeds)),
+                        "hyperparameters": hp.hyperparameters(), "scenario_overrides": overrides,
+                        "train_s": {f"{r['scenario']}/{r['agent']}/{r['seed']}": r["train_s"]
+                                    for r in learned}}}
+    plots(out, results, traces, run_dirs)
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_text(out / "benchmark.md", markdown(summary))
+    print(markdown(summary))
+    print(f"wrote {out}/summary.json and benchmark.md in {wall:.0f} s")
+    return summary
+
+
+if __name__ == "__main__":
+    main()
+
