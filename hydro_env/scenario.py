@@ -61,6 +61,13 @@ class Scenario:
                 f"substep = {self.substep!r} does not divide control_period = {self.control_period!r}; "
                 f"allowed: control_period / k for an integer k >= 1")
         set_("duration", check_range("duration", self.duration, self.control_period, 3600.0))
+        # RK4 is stable on the valve lag's real eigenvalue -2 pi f only for 2 pi f h < 2.785; keep a margin.
+        f_valve = self.true_plant.valve_bandwidth_hz
+        if f_valve > 0.0 and 2.0 * math.pi * f_valve * self.substep > 2.0:
+            raise ValueError(
+                f"valve_bandwidth_hz = {f_valve!r} is too high for substep = {self.substep!r}: RK4 needs "
+                f"2 pi f substep <= 2, i.e. substep <= {2.0 / (2.0 * math.pi * f_valve):.3g} s "
+                f"or valve_bandwidth_hz <= {2.0 / (2.0 * math.pi * self.substep):.4g}")
         set_("u_max", check_positive("u_max", self.u_max))
         set_("error_scale", check_positive("error_scale", self.error_scale))
         set_("termination_penalty", check_range("termination_penalty", self.termination_penalty,
@@ -106,7 +113,11 @@ class Scenario:
 
     # ----------------------------------------------------------------------------- overrides
     def with_overrides(self, **kw: object) -> Scenario:
-        """A copy with fields replaced by keyword; unknown keywords raise, listing accepted ones."""
+        """A copy with fields replaced by keyword; unknown keywords raise, listing accepted ones.
+
+        A ``duration`` override without ``steady_window`` clips the steady window to the new duration
+        (its start moves to 0 if it no longer fits), so ``duration=0.2`` alone is accepted.
+        """
         if not kw:
             return self
         top = {f.name for f in dataclasses.fields(self)} - {"name"}
@@ -119,6 +130,12 @@ class Scenario:
         accepted = set(top).union(*[set(g) for g in groups.values()])
         check_keywords("scenario", kw, accepted)
         changes: dict[str, object] = {k: v for k, v in kw.items() if k in top}
+        if "duration" in kw and "steady_window" not in kw:
+            # A shorter episode keeps the steady window's start where it fits, else starts it at 0.
+            d = check_range("duration", kw["duration"], 0.0, 3600.0, low_open=True)
+            t0, t1 = self.steady_window
+            t1 = min(t1, d)
+            changes["steady_window"] = (t0 if t0 < t1 else 0.0, t1)
         for group, names in groups.items():
             sub = {names[k]: v for k, v in kw.items() if k in names and k not in top}
             if sub:
