@@ -64,15 +64,28 @@ def save_model_atomic(model: SAC, path: Path) -> None:
 
 
 class AtomicCheckpoint(BaseCallback):
-    """Model and replay buffer every ``every`` steps, each written to a temp file then renamed."""
+    """Model and replay buffer every ``every`` steps, each written to a temp file then renamed.
+
+    Saved at the end of a rollout, when SB3 has stored the last transition in the buffer (at
+    ``on_step`` it has not yet); the gradient step of that iteration follows the save.
+    """
 
     def __init__(self, directory: Path, every: int) -> None:
         super().__init__()
         self.directory = Path(directory)
         self.every = int(every)
+        self._next = 0
+
+    def _on_training_start(self) -> None:
+        if self.every > 0:
+            self._next = (self.num_timesteps // self.every + 1) * self.every
 
     def _on_step(self) -> bool:
-        if self.every > 0 and self.num_timesteps % self.every == 0:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.every > 0 and self.num_timesteps >= self._next:
+            self._next = (self.num_timesteps // self.every + 1) * self.every
             self.directory.mkdir(parents=True, exist_ok=True)
             n = self.num_timesteps
             atomic_write(self.directory / f"buffer_{n}.pkl",
@@ -83,7 +96,6 @@ class AtomicCheckpoint(BaseCallback):
                 m = re.fullmatch(r"(model|buffer)_(\d+)\.(zip|pkl)", old.name)
                 if m and int(m.group(2)) < n:
                     old.unlink()
-        return True
 
 
 def latest_checkpoint(directory: Path) -> tuple[int, Path, Path] | None:

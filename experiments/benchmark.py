@@ -204,7 +204,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     a = ap.parse_args(argv)
-    timesteps = a.timesteps or (300 if a.quick else 30_000)
+    timesteps = a.timesteps or (300 if a.quick else 20_000)
     seeds = a.seeds or (1 if a.quick else 5)
     n_eval = a.eval_seeds or (1 if a.quick else 5)
     overrides = QUICK_OVERRIDES if a.quick else {}

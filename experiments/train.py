@@ -21,7 +21,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--agent", required=True, choices=sorted(AGENTS))
     ap.add_argument("--scenario", default="example3", choices=sorted(SCENARIOS))
-    ap.add_argument("--timesteps", type=int, default=30_000, help="agent steps (10 ms each)")
+    ap.add_argument("--timesteps", type=int, default=20_000, help="agent steps (10 ms each)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", required=True)
     ap.add_argument("--resume", action="store_true")
