@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -120,7 +121,7 @@ class HydroServoEnv(gym.Env):
     # ------------------------------------------------------------------ gymnasium API
     def _draw_normals(self) -> None:
         if self.core.noisy:
-            self._normals[:] = self.np_random.standard_normal(4)
+            self.np_random.standard_normal(out=self._normals)  # = standard_normal(4), no copy
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -148,7 +149,12 @@ class HydroServoEnv(gym.Env):
     def step(self, action: Any):
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        a = float(validate_action(action)[0])
+        if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+            a = float(action[0])  # fast path (saves ~3 us): the same float as validate_action's
+            if not math.isfinite(a):
+                validate_action(action)  # raises
+        else:
+            a = float(validate_action(action)[0])
         a_sat = min(max(a, -1.0), 1.0)
         c = self.core
         u = a_sat * c.u_max
