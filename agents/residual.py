@@ -32,7 +32,7 @@ from gymnasium import spaces
 from agents.controller import KIND_C1, ScriptedController, controller_step, make_controller
 from hydro_env.core import O_ERROR, O_REWARD, control_step
 from hydro_env.dynamics import STATUS_OK
-from hydro_env.env import HydroServoEnv, validate_action
+from hydro_env.env import HydroServoEnv, action_value
 from hydro_env.jit import njit
 from hydro_env.measurement import M_DDYD, M_DYD, M_F1, M_F2, M_YD
 from hydro_env.observation import OBS_LIMIT, symlog
@@ -93,16 +93,16 @@ class ResidualEnv(gym.Wrapper):
         self._d = np.zeros(2)  # reference correction d [m] and its rate [m/s]
         self._scratch = np.zeros(1)
         self._trace = np.zeros((self.hold, 2))
+        self._obs = np.zeros(n, dtype=np.float32)
         self.last_block = self._trace[:0]
         self._prev_a = 0.0
         self._u_base = 0.0
         self._dt = dt
 
     def _observation(self, base_obs: np.ndarray) -> np.ndarray:
-        extra = np.array([symlog(self._u_base / self.u_scale) if self.channel != "none" else 0.0,
-                          self._prev_a, self._d[0] / self.ref_amplitude,
-                          self._d[1] / (self.ref_amplitude * self.ref_omega)])
-        return np.clip(np.concatenate([base_obs, extra]), -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+        _extend_observation(base_obs, self._u_base, self.u_scale, self.channel == "none",
+                            self._prev_a, self._d, self.ref_amplitude, self.ref_omega, self._obs)
+        return self._obs.copy()
 
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -114,7 +114,7 @@ class ResidualEnv(gym.Wrapper):
         return self._observation(obs), info
 
     def step(self, action: Any):
-        a = min(max(float(validate_action(action)[0]), -1.0), 1.0)
+        a = min(max(action_value(action), -1.0), 1.0)
         env = self.base_env
         c = env.core
         normals = env.block_normals(self.hold)
@@ -135,6 +135,20 @@ class ResidualEnv(gym.Wrapper):
 
 
 CHANNEL_CODE = {"voltage": 0, "reference": 1, "none": 2}
+
+
+@njit
+def _extend_observation(base, u_base, u_scale, no_base, prev_a, d, ref_amp, ref_w, out):
+    """out = [base observation, symlog(u_C1 / s), previous action, d / D, dd / (D w)], clipped."""
+    n = base.shape[0]
+    for i in range(n):
+        out[i] = base[i]
+    out[n] = 0.0 if no_base else symlog(u_base / u_scale)
+    out[n + 1] = prev_a
+    out[n + 2] = d[0] / ref_amp
+    out[n + 3] = d[1] / (ref_amp * ref_w)
+    for i in range(n, n + N_EXTRA):
+        out[i] = min(max(out[i], -OBS_LIMIT), OBS_LIMIT)
 
 
 @njit

@@ -7,9 +7,10 @@ Figures (targets in TARGETS):
 - ``step_vs_pendulum``: median time of one ``env.step`` of HydroServo-v0 (through ``gym.make``) in
   the C1 residual setup with zero action, over the median time of one ``Pendulum-v1`` step (through
   ``gym.make``), same process, repeats interleaved. The residual setup is
-  ``agents.residual.make_residual_env(scenario="example3", channel="voltage")`` when it exists (one
-  of its steps is one agent period, 10 control periods by default; the per-control-period ratio is
-  reported too), else a loop ``u = C1(measurement); env.step([u / u_max])``.
+  ``gym.make("HydroServoResidual-v0", scenario="example3", channel="voltage", agent_period=0.001)``
+  (C1 and the residual every control period, so that one step is one HydroServo-v0 step; the
+  10 ms agent period's cost per control period is reported too), else a loop
+  ``u = C1(measurement); env.step([u / u_max])``.
 - ``substeps_per_s``: plant RK4 sub-steps per second on one core in batch mode: a compiled loop of
   ``control_step`` over N plants x steps (example3, noise on), sub-steps = steps x n_sub x N.
 - ``reproduce_paper_s``: wall time of ``python -m experiments.reproduce_paper --out <tmpdir>``.
@@ -17,7 +18,8 @@ Figures (targets in TARGETS):
   zero-order hold) written with ``scipy.integrate.solve_ivp(method="RK45")`` per period and the
   controller called in Python between periods, over our compiled ``agents.rollout.rollout``. RK45's
   rtol/atol are the loosest of a scan whose error against a DOP853 reference (rtol 1e-10) is about
-  ours (within a factor ``ERROR_MATCH``); both errors are reported.
+  ours (within a factor ``ERROR_MATCH``); both errors are reported. ``vs_solve_ivp_substep_1ms``:
+  the same with our RK4 at one sub-step per 1 ms period (its error reported beside it).
 - ``sac_env_fraction``: share of Stable-Baselines3 SAC training wall time (MlpPolicy [64, 64],
   learning_starts 200, train_freq 1, 2000 timesteps, one torch thread) spent inside ``env.step``.
 """
@@ -94,12 +96,16 @@ def bench_step(repeats: int = 7) -> dict[str, Any]:
         make_residual_env = None
         residual_note = "agents.residual.make_residual_env not available: C1 loop timed instead"
     if make_residual_env is not None:
-        res = make_residual_env(scenario="example3", channel="voltage")
-        res1 = make_residual_env(scenario="example3", channel="voltage", agent_period=0.001)
-        periods_per_step = int(getattr(res, "hold", 1))
-        n_res = 4000 // periods_per_step
-        cases["residual"] = (res, lambda: res.step(zero), n_res)
-        cases["residual_1ms"] = (res1, lambda: res1.step(zero), 2000)
+        import agents  # noqa: F401  (registers HydroServoResidual-v0)
+
+        # one HydroServo-v0 step is one control period: the residual agent decides every period
+        res = gym.make("HydroServoResidual-v0", scenario="example3", channel="voltage",
+                       agent_period=0.001)
+        res10 = gym.make("HydroServoResidual-v0", scenario="example3", channel="voltage",
+                         agent_period=0.01)
+        periods_per_step = 1
+        cases["residual"] = (res, lambda: res.step(zero), 2000)
+        cases["residual_10ms"] = (res10, lambda: res10.step(zero), 400)
     for env, step, n in cases.values():  # warm-up (compilation, caches)
         _per_step(env, step, min(n, 200))
     times: dict[str, list[float]] = {k: [] for k in cases}
@@ -119,7 +125,7 @@ def bench_step(repeats: int = 7) -> dict[str, Any]:
         "ratio_to_pendulum": {k: v / med["pendulum"] for k, v in med.items()},
     }
     if main == "residual":
-        out["residual_per_control_period_vs_pendulum"] = med["residual"] / periods_per_step / med["pendulum"]
+        out["residual_10ms_per_control_period_vs_pendulum"] = med["residual_10ms"] / 10 / med["pendulum"]
     if residual_note:
         out["step_vs_pendulum_note"] = residual_note
     return out
@@ -307,6 +313,19 @@ def bench_solve_ivp(duration: float = 2.0, repeats: int = 3) -> dict[str, Any]:
         return float(diff[0]), float((diff / scale).max())
 
     e_ours_y, e_ours = errors(x_ours)
+    sc1 = make_scenario("example3", duration=duration, substep=sc.control_period, **NOISE_OFF)
+
+    def ours_1ms() -> np.ndarray:
+        tr = rollout(make_controller("C1", sc1), sc1, seed=0)
+        return np.stack([tr[L_Y], tr[L_V], tr[L_P1], tr[L_P2]], axis=1)
+
+    ours_1ms()
+    t_ours1 = []
+    for _ in range(max(repeats, 5)):
+        t0 = time.perf_counter()
+        x_ours1 = ours_1ms()
+        t_ours1.append(time.perf_counter() - t0)
+    e1_y, e1 = errors(x_ours1)
     floor = 1e-14  # relative round-off level of the reference itself
     scan = []
     chosen = None
@@ -329,7 +348,10 @@ def bench_solve_ivp(duration: float = 2.0, repeats: int = 3) -> dict[str, Any]:
         t_ivp.append(time.perf_counter() - t0)
     return {
         "vs_solve_ivp": _median(t_ivp) / _median(t_ours),
+        "vs_solve_ivp_substep_1ms": _median(t_ivp) / _median(t_ours1),
         "solve_ivp": {
+            "ours_substep_1ms_s": _median(t_ours1), "ours_substep_1ms_error_y_m": e1_y,
+            "ours_substep_1ms_error_rel": e1,
             "closed_loop": f"C1 on example3 without noise, {duration} s, {c.n_steps} periods of "
                            f"{c.dt} s, zero-order hold",
             "ours_s": _median(t_ours), "ours_substep_s": c.h, "ours_error_y_m": e_ours_y,

@@ -78,11 +78,17 @@ def friction_force(v, p):
 @njit
 def plant_rhs(t, x, u_cmd, p, dist, dbuf, dx):
     """dx[:] = dx/dt at time t for the commanded voltage u_cmd (held)."""
+    disturbance_eval(dist, t, dbuf)
+    plant_rhs_with(x, u_cmd, p, dbuf, dx)
+
+
+@njit
+def plant_rhs_with(x, u_cmd, p, dbuf, dx):
+    """dx[:] = dx/dt given the disturbance values dbuf (from disturbance_eval at that time)."""
     y, v, p1, p2, uv = x[0], x[1], x[2], x[3], x[4]
     ps, pr, a = p[P_PS], p[P_PR], p[P_A]
     p1 = min(max(p1, pr), ps)
     p2 = min(max(p2, pr), ps)
-    disturbance_eval(dist, t, dbuf)
     lag = p[P_VALVE_HZ] > 0.0
     u = uv if lag else u_cmd
     r1, r2 = orifice_roots(u, p1, p2, ps, pr)
@@ -123,16 +129,21 @@ def project_state(x, u_cmd, p):
 
 @njit
 def rk4_substep(t, x, u_cmd, h, p, dist, work):
-    """One classic RK4 step of size h [s] in place on x; work is a (WORK_ROWS, N_STATE) scratch."""
+    """One classic RK4 step of size h [s] in place on x; work is a (WORK_ROWS, N_STATE) scratch.
+
+    The disturbances are evaluated once at t + h/2 for the two middle stages (the same values a
+    per-stage evaluation gives, at half the cost of their sin/cos).
+    """
     k1, k2, k3, k4, xt, dbuf = work[0], work[1], work[2], work[3], work[4], work[5]
     n = x.shape[0]
     plant_rhs(t, x, u_cmd, p, dist, dbuf, k1)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k1[i]
-    plant_rhs(t + 0.5 * h, xt, u_cmd, p, dist, dbuf, k2)
+    disturbance_eval(dist, t + 0.5 * h, dbuf)
+    plant_rhs_with(xt, u_cmd, p, dbuf, k2)
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k2[i]
-    plant_rhs(t + 0.5 * h, xt, u_cmd, p, dist, dbuf, k3)
+    plant_rhs_with(xt, u_cmd, p, dbuf, k3)
     for i in range(n):
         xt[i] = x[i] + h * k3[i]
     plant_rhs(t + h, xt, u_cmd, p, dist, dbuf, k4)

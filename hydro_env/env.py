@@ -47,6 +47,18 @@ def validate_action(action: Any, n: int | None = None) -> np.ndarray:
     return arr
 
 
+def action_value(action: Any) -> float:
+    """The scalar action as a float, validated like :func:`validate_action`.
+
+    Fast path (saves ~3 us a step) for the common case, a float ndarray of shape (1,).
+    """
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+        a = float(action[0])
+        if math.isfinite(a):
+            return a
+    return float(validate_action(action)[0])
+
+
 class HydroServoEnv(gym.Env):
     """Valve-controlled hydraulic cylinder with time-varying output constraints.
 
@@ -149,12 +161,7 @@ class HydroServoEnv(gym.Env):
     def step(self, action: Any):
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
-            a = float(action[0])  # fast path (saves ~3 us): the same float as validate_action's
-            if not math.isfinite(a):
-                validate_action(action)  # raises
-        else:
-            a = float(validate_action(action)[0])
+        a = action_value(action)
         a_sat = min(max(a, -1.0), 1.0)
         c = self.core
         u = a_sat * c.u_max
