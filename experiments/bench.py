@@ -411,6 +411,37 @@ def bench_sac(total_timesteps: int = 2000) -> dict[str, Any]:
                     "torch_threads": torch.get_num_threads()}}
 
 
+# --------------------------------------------------------------------------- first import
+FIRST_USE = """
+import time
+t0 = time.perf_counter()
+import gymnasium as gym, hydro_env, agents
+from agents.controller import make_controller
+from agents.policy import ScriptedPolicy
+from agents.rollout import rollout
+env = gym.make("HydroServo-v0", scenario="example3")
+obs, _ = env.reset(seed=0)
+policy = ScriptedPolicy("C1", env)
+env.step(policy.predict(obs)[0])
+sc = env.unwrapped.scenario
+rollout(make_controller("C1", sc), sc, duration=0.01)
+print(time.perf_counter() - t0)
+"""
+
+
+def bench_import() -> dict[str, Any]:
+    """Import, one C1 step on the env and one batch rollout, in a fresh process: with an empty
+    numba cache (everything compiles) and again with the cache that run left."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        times = []
+        for _ in range(2):
+            r = subprocess.run([sys.executable, "-c", FIRST_USE], cwd=REPO, env=env,
+                               capture_output=True, text=True, timeout=600, check=True)
+            times.append(float(r.stdout.strip().splitlines()[-1]))
+    return {"first_import_s": {"cold_cache": times[0], "warm_cache": times[1]}}
+
+
 # --------------------------------------------------------------------------- driver
 def machine() -> dict[str, Any]:
     import numba
@@ -456,7 +487,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     t_start = time.perf_counter()
     result: dict[str, Any] = {"machine": machine(), "targets": {k: list(v) for k, v in TARGETS.items()}}
     sections = [("step", bench_step), ("substeps", bench_substeps), ("solve_ivp", bench_solve_ivp),
-                ("sac", bench_sac)]
+                ("sac", bench_sac), ("import", bench_import)]
     if not args.skip_reproduce:
         sections.append(("reproduce_paper", bench_reproduce))
     else:

@@ -96,3 +96,21 @@ def test_residual_env_rejects_bad_actions_and_envs():
         ResidualEnv(gym.make("Pendulum-v1"))
     with pytest.raises(ValueError, match="channel"):
         make_residual_env("example3", channel="torque")
+
+
+def test_residual_env_pickles_and_reset_clears_state():
+    import copy
+    import pickle
+
+    env = make_residual_env("example3", channel="reference", **SHORT)
+    env.reset(seed=3)
+    for _ in range(20):
+        env.step(np.full(1, 0.7))
+    clone = pickle.loads(pickle.dumps(env))
+    twin = copy.deepcopy(env)
+    a = [env.step(np.full(1, -0.2))[0] for _ in range(5)]
+    b = [clone.step(np.full(1, -0.2))[0] for _ in range(5)]
+    c = [twin.step(np.full(1, -0.2))[0] for _ in range(5)]
+    assert all(np.array_equal(x, y) and np.array_equal(x, z) for x, y, z in zip(a, b, c))
+    env.reset(seed=3)
+    assert np.all(env._d == 0.0) and np.all(env.c1.state == 0.0) and env._prev_a == 0.0
