@@ -12,9 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.controller import ScriptedController, controller_step
-from hydro_env.core import O_ERROR, CoreArrays, control_step, observe
-from hydro_env.dynamics import STATUS_OK
+from hydro_env.core import CoreArrays, control_step, observe
+from hydro_env.dynamics import STATUS_OK, WORK_ROWS
 from hydro_env.jit import njit
+from hydro_env.measurement import M_F1, M_F2, M_YD, N_MEAS
 from hydro_env.scenario import Scenario
 
 # logged columns
@@ -23,51 +24,45 @@ N_LOG = 11
 
 
 @njit
+def _log_row(log, diag, k, t, x, meas, u, u_cmd, err, cstate):
+    log[k, L_T] = t
+    log[k, L_Y] = x[0]
+    log[k, L_V] = x[1]
+    log[k, L_P1] = x[2]
+    log[k, L_P2] = x[3]
+    log[k, L_YD] = meas[M_YD]
+    log[k, L_F1] = meas[M_F1]
+    log[k, L_F2] = meas[M_F2]
+    log[k, L_U] = u
+    log[k, L_UCMD] = u_cmd
+    log[k, L_E] = err
+    for j in range(diag.shape[1]):
+        diag[k, j] = cstate[j]
+
+
+@njit
 def _rollout(kind, cparams, cstate, nominal, dt, n_steps, x, n_sub, h, plant, dist, noise, ref,
              bnd, u_max, error_scale, normals, log, diag):
-    work = np.zeros((7, x.shape[0]))
-    meas = np.zeros(12)
+    work = np.zeros((WORK_ROWS, x.shape[0]))
+    meas = np.zeros(N_MEAS)
     out = np.zeros(3)
     observe(0.0, x, normals[0], noise, ref, bnd, meas)
     status = STATUS_OK
     n = 0
+    u = 0.0
+    u_cmd = 0.0
     for k in range(n_steps):
         t = k * dt
         u_cmd = controller_step(kind, meas, nominal, cparams, cstate, dt)
-        a = min(max(u_cmd / u_max, -1.0), 1.0)
-        u = a * u_max
-        for j in range(diag.shape[1]):
-            diag[k, j] = cstate[j]
-        log[k, 0] = t
-        log[k, 1] = x[0]
-        log[k, 2] = x[1]
-        log[k, 3] = x[2]
-        log[k, 4] = x[3]
-        log[k, 5] = meas[4]
-        log[k, 6] = meas[7]
-        log[k, 7] = meas[9]
-        log[k, 8] = u
-        log[k, 9] = u_cmd
-        log[k, 10] = x[0] - meas[4]
+        u = min(max(u_cmd / u_max, -1.0), 1.0) * u_max
+        _log_row(log, diag, k, t, x, meas, u, u_cmd, x[0] - meas[M_YD], cstate)
         status = control_step(t, x, u, n_sub, h, plant, dist, work, normals[k + 1], noise, ref,
                               bnd, meas, error_scale, out)
         n = k + 1
         if status != STATUS_OK:
             break
-    # final sample
-    log[n, 0] = n * dt
-    log[n, 1] = x[0]
-    log[n, 2] = x[1]
-    log[n, 3] = x[2]
-    log[n, 4] = x[3]
-    log[n, 5] = meas[4]
-    log[n, 6] = meas[7]
-    log[n, 7] = meas[9]
-    log[n, 8] = log[n - 1, 8]
-    log[n, 9] = log[n - 1, 9]
-    log[n, 10] = out[O_ERROR] if n > 0 else x[0] - meas[4]
-    for j in range(diag.shape[1]):
-        diag[n, j] = cstate[j]
+    # the final sample repeats the last command
+    _log_row(log, diag, n, n * dt, x, meas, u, u_cmd, x[0] - meas[M_YD], cstate)
     return status, n
 
 

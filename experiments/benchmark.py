@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
+from experiments.plotting import save_figure
+from hydro_env.atomic import atomic_write_json, atomic_write_text
 
 SCENARIOS = ("example3", "mismatch")
 LEARNED = ("sac-residual", "sac-residual-ref", "sac")
@@ -111,62 +112,38 @@ def learning_curves(run_dirs: list[Path]) -> list[tuple[np.ndarray, np.ndarray]]
 
 def plots(out: Path, results: dict[str, Any], traces: dict[str, dict[str, Any]],
           run_dirs: dict[str, dict[str, list[Path]]]) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     files = []
     for scen, ctrls in results.items():
-        # learning curves
-        f, ax = plt.subplots(figsize=(7, 3.6))
-        for agent, dirs in run_dirs[scen].items():
-            curves = learning_curves(dirs)
-            if not curves:
-                continue
-            grid = np.linspace(0, min(c[0][-1] for c in curves), 50)
-            ys = np.array([np.interp(grid, c[0], c[1]) for c in curves])
-            m, s = ys.mean(0), ys.std(0)
-            ax.plot(grid, m, label=NAMES[agent])
-            ax.fill_between(grid, m - s, m + s, alpha=0.2)
-        ax.set_xlabel("agent steps")
-        ax.set_ylabel("mean reward per step")
-        ax.set_title(f"{scen}: learning curves (mean and +-1 sd over seeds)")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-        f.tight_layout()
-        name = f"learning_curves_{scen}.png"
-        atomic_write(out / name, lambda tmp, f=f: f.savefig(tmp, dpi=90, format="png"))
-        plt.close(f)
-        files.append(name)
-        # error traces
-        f, ax = plt.subplots(figsize=(7, 3.6))
-        for ctrl, tr in traces[scen].items():
-            ax.plot(tr["t"], np.array(tr["e"]) * 1e3, lw=0.8, label=ctrl)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("e = y - yd (mm)")
-        ax.set_title(f"{scen}: errors on evaluation seed {EVAL_SEED0} (learned: training seed 0)")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-        f.tight_layout()
-        name = f"errors_{scen}.png"
-        atomic_write(out / name, lambda tmp, f=f: f.savefig(tmp, dpi=90, format="png"))
-        plt.close(f)
-        files.append(name)
-        # Az with CI
-        f, ax = plt.subplots(figsize=(7, 3.6))
-        labels = list(ctrls)
-        means = [ctrls[c]["Az"]["mean"] for c in labels]
-        cis = [ctrls[c]["Az"]["ci95"] or 0.0 for c in labels]
-        ax.bar(labels, means, yerr=cis, capsize=4, color="tab:blue")
-        ax.set_yscale("log")
-        ax.set_ylabel("Az (m)")
-        ax.set_title(f"{scen}: Az, mean and 95 % CI")
-        f.tight_layout()
-        name = f"az_{scen}.png"
-        atomic_write(out / name, lambda tmp, f=f: f.savefig(tmp, dpi=90, format="png"))
-        plt.close(f)
-        files.append(name)
+        def curves(ax: Any, scen: str = scen) -> None:
+            for agent, dirs in run_dirs[scen].items():
+                cs = learning_curves(dirs)
+                if not cs:
+                    continue
+                grid = np.linspace(0, min(c[0][-1] for c in cs), 50)
+                ys = np.array([np.interp(grid, c[0], c[1]) for c in cs])
+                m, s = ys.mean(0), ys.std(0)
+                ax.plot(grid, m, label=NAMES[agent])
+                ax.fill_between(grid, m - s, m + s, alpha=0.2)
+
+        def errors(ax: Any, scen: str = scen) -> None:
+            for ctrl, tr in traces[scen].items():
+                ax.plot(tr["t"], np.array(tr["e"]) * 1e3, lw=0.8, label=ctrl)
+
+        def az(ax: Any, ctrls: dict[str, Any] = ctrls) -> None:
+            labels = list(ctrls)
+            ax.bar(labels, [ctrls[c]["Az"]["mean"] for c in labels],
+                   yerr=[ctrls[c]["Az"]["ci95"] or 0.0 for c in labels], capsize=4)
+
+        files += [
+            save_figure(out / f"learning_curves_{scen}.png",
+                        f"{scen}: learning curves (mean and +-1 sd over seeds)", "agent steps",
+                        "mean reward per step", curves),
+            save_figure(out / f"errors_{scen}.png",
+                        f"{scen}: errors on evaluation seed {EVAL_SEED0} (learned: training seed 0)",
+                        "t (s)", "e = y - yd (mm)", errors),
+            save_figure(out / f"az_{scen}.png", f"{scen}: Az, mean and 95 % CI", "controller",
+                        "Az (m)", az, logy=True, legend=False),
+        ]
     return files
 
 

@@ -34,7 +34,8 @@ from agents.c1 import (
 )
 from agents.controller import make_controller
 from agents.rollout import L_E, L_F1, L_F2, L_P1, L_P2, L_T, L_U, L_Y, L_YD, Trajectory, rollout
-from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
+from experiments.plotting import save_figure
+from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import tracking_indices
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
@@ -143,35 +144,17 @@ def variants() -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------------- figures
-def _save(fig: Any, path: Path) -> None:
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
-
-
 def figures(out: Path, ex1: dict[str, Trajectory], ex2: dict[float, Trajectory],
             ex3: dict[str, Trajectory], sc3: Scenario) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     names: list[str] = []
 
     def fig(name: str, title: str, ylabel: str, series: list[tuple[np.ndarray, np.ndarray, str]],
             logy: bool = False) -> None:
-        f, ax = plt.subplots(figsize=(7, 3.6))
-        for t, y, lab in series:
-            ax.plot(t, y, label=lab, lw=1.0)
-        ax.set_title(title)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel(ylabel)
-        if logy:
-            ax.set_yscale("log")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
-        f.tight_layout()
-        _save(f, out / f"{name}.png")
-        plt.close(f)
-        names.append(f"{name}.png")
+        def draw(ax: Any) -> None:
+            for t, y, lab in series:
+                ax.plot(t, y, label=lab, lw=1.0)
+
+        names.append(save_figure(out / f"{name}.png", title, "t (s)", ylabel, draw, logy=logy))
 
     c1 = ex1["C1"]
     t = c1[L_T]

@@ -1,0 +1,33 @@
+"""One figure helper for the experiments: draw, label, save atomically as PNG, close."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hydro_env.atomic import atomic_write
+
+
+def save_figure(path: Path, title: str, xlabel: str, ylabel: str, draw: Callable[[Any], None],
+                logy: bool = False, legend: bool = True) -> str:
+    """Create a 7 x 3.6 in figure, ``draw(ax)``, label it and write it to ``path``; returns the name."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    draw(ax)
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if logy:
+        ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    plt.close(fig)
+    return path.name
