@@ -1,8 +1,8 @@
 """The one simulation core: a scenario packed into arrays, and the compiled control-period step.
 
-Everything that simulates the plant goes through :func:`control_step` (the environment, the
-vectorised environment) or :func:`advance_period` and :func:`observe` (the batch rollouts of
-``agents.rollout``), so there is one implementation of the dynamics.
+Everything that simulates the plant goes through :func:`control_step`: the environment, the
+vectorised environments, the residual wrapper's compiled block and the batch rollouts of
+``agents.rollout``, so there is one implementation of the dynamics.
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from hydro_env.constraint import bound_margin
 from hydro_env.core import (
     O_ERROR,
     O_MARGIN,
@@ -20,7 +21,7 @@ from hydro_env.core import (
     initial_measurement,
     new_work,
 )
-from hydro_env.measurement import M_Y, MEASUREMENT_FIELDS, N_MEAS
+from hydro_env.measurement import M_F1, M_F2, M_Y, M_YD, MEASUREMENT_FIELDS, N_MEAS
 from hydro_env.observation import N_OBS, OBS_LIMIT, learner_observation
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
@@ -148,11 +149,11 @@ class HydroServoEnv(gym.Env):
         self._done = False
         self._draw_normals()
         self._meas[:] = initial_measurement(self.core, self._x, self._normals)
-        self._history = [(0.0, float(self._x[M_Y]), float(self._meas[4]), float(self._meas[7]),
-                          float(self._meas[9]), 0.0)] if self.render_mode else []
-        return self._observation(), {"t": 0.0, "error": float(self._x[M_Y] - self._meas[4]),
-                                     "margin": float(min(self._x[M_Y] + self._meas[7],
-                                                         self._meas[9] - self._x[M_Y]))}
+        y, m = self._x[M_Y], self._meas
+        self._history = [(0.0, float(y), float(m[M_YD]), float(m[M_F1]), float(m[M_F2]), 0.0)
+                         ] if self.render_mode else []
+        return self._observation(), {"t": 0.0, "error": float(y - m[M_YD]),
+                                     "margin": float(bound_margin(y, m[M_F1], m[M_F2]))}
 
     def _observation(self) -> np.ndarray:
         learner_observation(self._meas, self._prev_action, self.core.obs_scales, self._obs)
@@ -202,8 +203,9 @@ class HydroServoEnv(gym.Env):
             info["termination"] = "time"
         self._done = terminated or truncated
         if self.render_mode:
-            self._history.append((info["t"], float(self._x[M_Y]), float(self._meas[4]),
-                                  float(self._meas[7]), float(self._meas[9]), u))
+            m = self._meas
+            self._history.append((info["t"], float(self._x[M_Y]), float(m[M_YD]), float(m[M_F1]),
+                                  float(m[M_F2]), u))
         return self._observation(), reward, terminated, truncated, info
 
     def render(self):
