@@ -181,6 +181,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     a = ap.parse_args(argv)
+    for name in ("timesteps", "seeds", "eval_seeds", "workers"):
+        value = getattr(a, name)
+        if value is not None and value < 1:
+            ap.error(f"--{name.replace('_', '-')} = {value} is outside the allowed range [1, inf)")
     timesteps = a.timesteps or (300 if a.quick else 20_000)
     seeds = a.seeds or (1 if a.quick else 5)
     n_eval = a.eval_seeds or (1 if a.quick else 5)
