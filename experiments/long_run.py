@@ -34,6 +34,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
+    if a.steps < 10:
+        ap.error(f"--steps = {a.steps} is outside the allowed range [10, inf)")
     env = gym.make("HydroServo-v0", scenario=a.scenario)
     rng = np.random.default_rng(a.seed)
     env.reset(seed=a.seed)
