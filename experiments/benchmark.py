@@ -15,6 +15,7 @@ seeds; for a scripted controller the CI is over evaluation seeds.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shutil
@@ -127,7 +128,7 @@ def plots(out: Path, results: dict[str, Any], traces: dict[str, dict[str, Any]],
 
         def errors(ax: Any, scen: str = scen) -> None:
             for ctrl, tr in traces[scen].items():
-                ax.plot(tr["t"], np.array(tr["e"]) * 1e3, lw=0.8, label=ctrl)
+                ax.plot(tr["t"], np.abs(np.array(tr["e"])) + 1e-12, lw=0.7, label=ctrl)
 
         def az(ax: Any, ctrls: dict[str, Any] = ctrls) -> None:
             labels = list(ctrls)
@@ -139,12 +140,38 @@ def plots(out: Path, results: dict[str, Any], traces: dict[str, dict[str, Any]],
                         f"{scen}: learning curves (mean and +-1 sd over seeds)", "agent steps",
                         "mean reward per step", curves),
             save_figure(out / f"errors_{scen}.png",
-                        f"{scen}: errors on evaluation seed {EVAL_SEED0} (learned: training seed 0)",
-                        "t (s)", "e = y - yd (mm)", errors),
+                        f"{scen}: |e| on evaluation seed {EVAL_SEED0} (learned: training seed 0)",
+                        "t (s)", "|y - yd| (m)", errors, logy=True),
             save_figure(out / f"az_{scen}.png", f"{scen}: Az, mean and 95 % CI", "controller",
                         "Az (m)", az, logy=True, legend=False),
         ]
     return files
+
+
+def replot(out: Path) -> dict[str, Any]:
+    """Redraw DIR's plots: the summary as saved, the traces re-evaluated from the saved seed-0 models
+    on the first evaluation seed (deterministic, so they are the traces the run drew)."""
+    from agents.evaluation import evaluate_residual, sb3_actor
+    from agents.training import load_agent, make_training_env
+
+    summary = json.loads((out / "summary.json").read_text())
+    overrides = summary["meta"].get("scenario_overrides") or {}
+    first = [summary["meta"]["evaluation_seeds"][0]]
+    traces: dict[str, dict[str, Any]] = {}
+    run_dirs: dict[str, dict[str, list[Path]]] = {}
+    for sc in summary["scenarios"]:
+        traces[sc] = {c: _scripted(c, sc, first, overrides)["trace"] for c in SCRIPTED}
+        run_dirs[sc] = {}
+        for ag in LEARNED:
+            dirs = sorted((out / "runs" / sc / ag).glob("seed*"), key=lambda d: int(d.name[4:]))
+            run_dirs[sc][ag] = dirs
+            env = make_training_env(ag, sc, scenario_overrides=overrides)
+            model = load_agent(dirs[0], env, sc)
+            _, tr = evaluate_residual(env, sb3_actor(model), first)
+            traces[sc][NAMES[ag]] = {k: v.tolist() for k, v in tr.items()}
+    files = plots(out, summary["scenarios"], traces, run_dirs)
+    print(f"redrew {', '.join(files)} in {out}")
+    return summary
 
 
 def markdown(summary: dict[str, Any]) -> str:
@@ -180,7 +207,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--eval-seeds", type=int, default=None)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--replot", action="store_true",
+                    help="redraw the plots of an existing DIR from its summary and saved models")
     a = ap.parse_args(argv)
+    if a.replot:
+        return replot(a.out)
     for name in ("timesteps", "seeds", "eval_seeds", "workers"):
         value = getattr(a, name)
         if value is not None and value < 1:
