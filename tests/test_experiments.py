@@ -56,6 +56,6 @@ def test_benchmark_quick_smoke(tmp_path):
             assert set(r["Az"]) == {"mean", "ci95"}
     assert (tmp_path / "benchmark.md").exists()
     assert s["scenarios"]["example3"]["C1"]["violations"] == 0
-    before = (tmp_path / "errors_example3.png").stat().st_mtime_ns
+    (tmp_path / "errors_example3.png").unlink()
     benchmark.main(["--out", str(tmp_path), "--replot"])
-    assert (tmp_path / "errors_example3.png").stat().st_mtime_ns >= before
+    assert (tmp_path / "errors_example3.png").stat().st_size > 0
