@@ -97,7 +97,6 @@ class ResidualEnv(gym.Wrapper):
         self.last_block = self._trace[:0]
         self._prev_a = 0.0
         self._u_base = 0.0
-        self._dt = dt
 
     def _observation(self, base_obs: np.ndarray) -> np.ndarray:
         _extend_observation(base_obs, self._u_base, self.u_scale, self.channel == "none",
