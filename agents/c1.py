@@ -28,7 +28,7 @@ Choices the paper leaves open, documented in the README:
 - kap1 = kap2 = kap3 = 5 (not given in the paper).
 - Filter exponent k = 1 (section 3.3; the example listing has k = 2, selectable). With k = 2 the
   filters' 3000 rad/s pole after tP passes Example 3's measurement noise into da3f and C1's command
-  chatters at the +-10 V saturation (mean |u| 9 V against 0.3 V with k = 1).
+  sits at the +-10 V saturation 90 % of the time (mean |u| 9.1 V against 0.27 V with k = 1).
 - Filters start at their inputs (a2f(0) = alpha1(0), a3f(0) = alpha2(0)), estimates at 0.
 - States advance by the exact solution over each 1 ms period (agents/integrators.py).
 - g3 is evaluated with pressure drops floored at ``min_drop`` (1e-3 (Ps - Pr)) so u stays finite

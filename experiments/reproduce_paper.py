@@ -140,6 +140,13 @@ def variants() -> dict[str, Any]:
     # Example 3 without noise (the env-policy check uses this) and C1 at 0.1 ms.
     s3 = make_scenario("example3", sigma_y=0.0, sigma_v=0.0, sigma_p1=0.0, sigma_p2=0.0)
     out["example3_noise_free_C1"] = _indices(rollout(make_controller("C1", s3), s3), s3)
+    # the filter exponent under Example 3's noise: k = 2 passes the noise into the command
+    s3n = make_scenario("example3")
+    for label, kw in (("C1", {}), ("C1_filter_k2", {"filter_exponent": 2.0})):
+        tr = rollout(make_controller("C1", s3n, **kw), s3n, seed=EXAMPLE3_SEED)
+        out[f"example3_{label}_command"] = {**_indices(tr, s3n),
+                                            "mean_abs_u_V": float(np.mean(np.abs(tr[L_U]))),
+                                            "share_saturated": float(np.mean(np.abs(tr[L_U]) >= 10.0))}
     return out
 
 
