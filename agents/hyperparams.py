@@ -40,7 +40,7 @@ PURE: dict[str, Any] = {
 # residual authority: voltage channel = factor x C1's mean |u| in the scenario (measured);
 # reference channel = this many error scales (0.3 mm in example3), filtered at 2 Hz: with 1 mm at
 # 5 Hz, random corrections excite C1 into its sampled-data chatter (Az 6.7e-3 m in example3 against
-# 3.8e-5 m at 0.3 mm and 2 Hz, measured with uniform random actions)
+# 3.8e-5 m at 0.3 mm and 2 Hz, with uniform random actions: python -m experiments.probe_residual)
 VOLTAGE_AUTHORITY_FACTOR = 1.0
 REFERENCE_AMPLITUDE_ERROR_SCALES = 3.0
 REFERENCE_FILTER_HZ = 2.0
