@@ -171,7 +171,8 @@ def c1_step(meas, nom, k, st, dt):
     dalpha0 = mu1d * dyd + mu2d
     w_t = k[K_WNUM] / (1.0 + t)
     l_t = k[K_LNUM] / (1.0 + t)
-    pk = p ** k[K_FEXP]
+    fexp = k[K_FEXP]
+    pk = p if fexp == 1.0 else p ** fexp  # x ** 1.0 == x exactly: skip the pow call
 
     i1, i2, i3 = (st[S_I1], st[S_I2], st[S_I3]) if aux else (0.0, 0.0, 0.0)
     n1, n2 = st[S_N1], st[S_N2]

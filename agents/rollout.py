@@ -13,7 +13,7 @@ import numpy as np
 
 from agents.controller import ScriptedController, controller_step
 from hydro_env.core import CoreArrays, control_step, observe
-from hydro_env.dynamics import STATUS_OK, WORK_ROWS
+from hydro_env.dynamics import STATUS_OK, WORK_SHAPE
 from hydro_env.jit import njit
 from hydro_env.measurement import M_F1, M_F2, M_YD, N_MEAS
 from hydro_env.scenario import Scenario
@@ -43,7 +43,7 @@ def _log_row(log, diag, k, t, x, meas, u, u_cmd, err, cstate):
 @njit
 def _rollout(kind, cparams, cstate, nominal, dt, n_steps, x, n_sub, h, plant, dist, noise, ref,
              bnd, u_max, error_scale, normals, log, diag):
-    work = np.zeros((WORK_ROWS, x.shape[0]))
+    work = np.zeros(WORK_SHAPE)
     meas = np.zeros(N_MEAS)
     out = np.zeros(3)
     observe(0.0, x, normals[0], noise, ref, bnd, meas)

@@ -13,7 +13,7 @@ import numpy as np
 
 from hydro_env.bounds import bounds_eval
 from hydro_env.constraint import bound_margin
-from hydro_env.dynamics import N_STATE, STATUS_NUMERICAL, STATUS_OK, WORK_ROWS, advance_period
+from hydro_env.dynamics import STATUS_NUMERICAL, STATUS_OK, WORK_SHAPE, advance_period
 from hydro_env.jit import njit
 from hydro_env.measurement import M_DDYD, M_DF2, M_F1, M_F2, M_T, M_YD, N_MEAS
 from hydro_env.noise import measure
@@ -68,7 +68,8 @@ class CoreArrays:
 
 
 def new_work() -> np.ndarray:
-    return np.zeros((WORK_ROWS, N_STATE))
+    """The integrator's scratch for one plant (see hydro_env.dynamics.advance_period)."""
+    return np.zeros(WORK_SHAPE)
 
 
 @njit

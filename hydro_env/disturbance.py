@@ -7,6 +7,11 @@ smooth sinusoid here, a choice documented in the README:
     be(t) = be * (1 + bulk_rel * sin(bulk_omega t))
     d1(t) = force_amp [N] * sin(force_omega t)
     q1(t) = flow_amp [m^3/s] * sin(flow_omega t),  q2(t) = flow_amp * cos(flow_omega t)
+
+Two evaluators of the same profiles: :func:`disturbance_eval` (sin/cos at any t) and the phasors
+of :func:`phasors_start` / :func:`phasors_advance`, which the integrator rotates by a fixed angle
+from node to node of a control period (half sub-steps), so that a period costs 8 sin/cos instead of
+15 per sub-step. Rotation k from the exactly evaluated start is off by about k ulp (tested).
 """
 
 from __future__ import annotations
@@ -21,6 +26,9 @@ from hydro_env.jit import njit
 from hydro_env.validation import check_nonnegative, check_positive, check_range
 
 N_DIST = 8
+# the rotation cache of phasors_start: per frequency (cos w step, sin w step, w, step), the last
+# two being the key (zeros: nothing cached, as every w is > 0)
+PHASOR_SHAPE = (4, 4)
 
 
 @dataclass(frozen=True)
@@ -54,3 +62,44 @@ def disturbance_eval(d, t, out):
     out[2] = d[4] * math.sin(d[5] * t)
     out[3] = d[6] * math.sin(d[7] * t)
     out[4] = d[6] * math.cos(d[7] * t)
+
+
+@njit
+def phasors_start(d, t0, step, cache):
+    """Phasors at t0 and their rotation by step, as two 8-tuples (cos w_i t, sin w_i t for the
+    four frequencies w_i of d in order: damping, bulk, force, flow). cache: a PHASOR_SHAPE array
+    keeping each rotation with its key (w_i, step), recomputed only when the key changes."""
+    for i in range(4):
+        w = d[2 * i + 1]
+        if cache[i, 2] != w or cache[i, 3] != step:
+            cache[i, 0] = math.cos(w * step)
+            cache[i, 1] = math.sin(w * step)
+            cache[i, 2] = w
+            cache[i, 3] = step
+    ph = (math.cos(d[1] * t0), math.sin(d[1] * t0), math.cos(d[3] * t0), math.sin(d[3] * t0),
+          math.cos(d[5] * t0), math.sin(d[5] * t0), math.cos(d[7] * t0), math.sin(d[7] * t0))
+    rot = (cache[0, 0], cache[0, 1], cache[1, 0], cache[1, 1], cache[2, 0], cache[2, 1],
+           cache[3, 0], cache[3, 1])
+    return ph, rot
+
+
+@njit(inline="always")
+def _turn(c, s, rc, rs):
+    return c * rc - s * rs, s * rc + c * rs
+
+
+@njit(inline="always")
+def phasors_advance(ph, rot):
+    """The phasors one step later: (cos, sin)(w (t + step)) from (cos, sin)(w t)."""
+    c0, s0 = _turn(ph[0], ph[1], rot[0], rot[1])
+    c1, s1 = _turn(ph[2], ph[3], rot[2], rot[3])
+    c2, s2 = _turn(ph[4], ph[5], rot[4], rot[5])
+    c3, s3 = _turn(ph[6], ph[7], rot[6], rot[7])
+    return c0, s0, c1, s1, c2, s2, c3, s3
+
+
+@njit(inline="always")
+def disturbance_from_phasors(d, ph):
+    """(B(t)/B, be(t)/be, d1(t) [N], q1(t), q2(t) [m^3/s]) at the phasors' time; d: the
+    disturbance array or a tuple of its N_DIST values."""
+    return 1.0 + d[0] * ph[1], 1.0 + d[2] * ph[3], d[4] * ph[5], d[6] * ph[7], d[6] * ph[6]

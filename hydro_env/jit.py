@@ -1,5 +1,9 @@
 """The one compilation switch of the project: numba's njit with an on-disk cache.
 
+Kernels use numba's "numpy" error model: a float division by zero gives inf or nan instead of
+raising ZeroDivisionError inside a kernel (and costs no check on every division); the kernels'
+finite-state guards turn such a value into a ``"numerical"`` termination.
+
 Set ``HYDROSERVO_DISABLE_JIT=1`` (or numba's own ``NUMBA_DISABLE_JIT=1``) to run the kernels as
 plain Python, e.g. for debugging; results are the same, only slower.
 """
@@ -36,6 +40,7 @@ def njit(func=None, **kwargs):
     """``numba.njit(cache=True)``: compiled once per machine, then loaded from ``__pycache__``."""
     kwargs.setdefault("cache", True)
     kwargs.setdefault("nogil", True)
+    kwargs.setdefault("error_model", "numpy")
 
     def wrap(f):
         return f if _DISABLED else numba.njit(**kwargs)(f)

@@ -9,6 +9,7 @@ of the scenario, its plant, mismatch (``mismatch_*``), disturbance and sensor no
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -95,8 +96,10 @@ class Scenario:
         p2 = mid if self.p2_0 is None else self.p2_0
         return self.y0, self.v0, p1, p2
 
-    @property
+    @functools.cached_property
     def true_plant(self) -> PlantParams:
+        """The plant the simulation integrates: the nominal one with the mismatch applied (built
+        and validated once per scenario; a frozen dataclass can cache it, fields being fixed)."""
         return self.mismatch.apply(self.plant)
 
     @property

@@ -18,6 +18,7 @@ from hydro_env.dynamics import (
     orifice_roots,
     plant_rhs,
     project_state,
+    rk4_period,
 )
 from hydro_env.params import PlantParams
 from hydro_env.scenarios import PAPER_DISTURBANCE
@@ -172,3 +173,32 @@ def test_valve_lag_follows_first_order():
     for k in range(20):
         advance_period(k * 1e-3, x, 2.0, 10, 1e-4, p, dist, work)
     assert x[4] == pytest.approx(2.0 * (1.0 - math.exp(-2 * math.pi * f * 0.02)), rel=1e-8)
+
+
+def test_ideal_plant_loop_is_the_general_loop():
+    """advance_period runs a branch-free copy of the loop for a plant without valve lag and
+    friction (general=False); on such a plant it is bit for bit the general loop."""
+    p, dist = PlantParams().to_array(), PAPER_DISTURBANCE.to_array()
+    xa = np.array([0.01, 0.05, 3.1e6, 3.9e6, 0.0])
+    xb = xa.copy()
+    wa, wb = new_work(), new_work()
+    for k in range(200):
+        u = 2.0 * math.sin(0.05 * k)
+        assert advance_period(k * 1e-3, xa, u, 10, 1e-4, p, dist, wa) == STATUS_OK
+        assert rk4_period(k * 1e-3, xb, u, 10, 1e-4, p, dist, wb, True) == STATUS_OK
+    np.testing.assert_array_equal(xa, xb)
+    assert xa[0] != 0.01  # the plant moved
+
+
+def test_friction_is_integrated():
+    """With Coulomb friction on, advance_period takes the general loop: the piston moves less."""
+    dist = Disturbance().to_array()
+    ends = []
+    for fc in (0.0, 200.0):
+        p = PlantParams(coulomb_force=fc).to_array()
+        x = np.array([0.0, 0.0, 3.5e6, 3.5e6, 0.0])
+        work = new_work()
+        for k in range(100):
+            advance_period(k * 1e-3, x, 0.5, 10, 1e-4, p, dist, work)
+        ends.append(x[0])
+    assert 0.0 < ends[1] < ends[0]
