@@ -279,7 +279,13 @@ def _ivp_closed_loop(sc: Any, method: str, rtol: float, atol: np.ndarray,
     return states, nfev
 
 
-def bench_solve_ivp(duration: float = 2.0, repeats: int = 3) -> dict[str, Any]:
+def _timed(f: Callable[[], Any]) -> float:
+    t0 = time.perf_counter()
+    f()
+    return time.perf_counter() - t0
+
+
+def bench_solve_ivp(duration: float = 2.0, repeats: int = 7, inner: int = 5) -> dict[str, Any]:
     sc = make_scenario("example3", duration=duration, **NOISE_OFF)
     c = CoreArrays.from_scenario(sc)
     rhs = _python_rhs(sc)
@@ -296,11 +302,7 @@ def bench_solve_ivp(duration: float = 2.0, repeats: int = 3) -> dict[str, Any]:
         return np.stack([tr[L_Y], tr[L_V], tr[L_P1], tr[L_P2]], axis=1)
 
     ours()  # compile / load
-    t_ours = []
-    for _ in range(max(repeats, 5)):
-        t0 = time.perf_counter()
-        x_ours = ours()
-        t_ours.append(time.perf_counter() - t0)
+    x_ours = ours()
     mag = np.array([1e-2, 1e-1, 1e6, 1e6])  # state magnitudes: m, m/s, Pa, Pa
     t0 = time.perf_counter()
     x_ref, nfev_ref = _ivp_closed_loop(sc, "DOP853", 1e-10, 1e-10 * mag, rhs)
@@ -320,11 +322,7 @@ def bench_solve_ivp(duration: float = 2.0, repeats: int = 3) -> dict[str, Any]:
         return np.stack([tr[L_Y], tr[L_V], tr[L_P1], tr[L_P2]], axis=1)
 
     ours_1ms()
-    t_ours1 = []
-    for _ in range(max(repeats, 5)):
-        t0 = time.perf_counter()
-        x_ours1 = ours_1ms()
-        t_ours1.append(time.perf_counter() - t0)
+    x_ours1 = ours_1ms()
     e1_y, e1 = errors(x_ours1)
     floor = 1e-14  # relative round-off level of the reference itself
     scan = []
@@ -341,13 +339,19 @@ def bench_solve_ivp(duration: float = 2.0, repeats: int = 3) -> dict[str, Any]:
             break
     if chosen is None:
         chosen = scan[-1]
-    t_ivp = [chosen["time_s"]]
-    for _ in range(repeats - 1):
-        t0 = time.perf_counter()
-        _ivp_closed_loop(sc, "RK45", chosen["rtol"], np.array(chosen["atol"]), rhs)
-        t_ivp.append(time.perf_counter() - t0)
+    # timing: repeats interleaved (ours, ours at 1 ms, RK45), so that a change of load hits all
+    # three alike; each of ours is the median of `inner` back-to-back runs (one run is ~2 ms)
+    t_ivp, t_ours, t_ours1 = [chosen["time_s"]], [], []
+    for r in range(repeats):
+        t_ours.append(_median([_timed(ours) for _ in range(inner)]))
+        t_ours1.append(_median([_timed(ours_1ms) for _ in range(inner)]))
+        if r > 0:
+            t0 = time.perf_counter()
+            _ivp_closed_loop(sc, "RK45", chosen["rtol"], np.array(chosen["atol"]), rhs)
+            t_ivp.append(time.perf_counter() - t0)
     return {
         "vs_solve_ivp": _median(t_ivp) / _median(t_ours),
+        "vs_solve_ivp_from_min": min(t_ivp) / min(t_ours),
         "vs_solve_ivp_substep_1ms": _median(t_ivp) / _median(t_ours1),
         "solve_ivp": {
             "ours_substep_1ms_s": _median(t_ours1), "ours_substep_1ms_error_y_m": e1_y,
@@ -356,7 +360,9 @@ def bench_solve_ivp(duration: float = 2.0, repeats: int = 3) -> dict[str, Any]:
                            f"{c.dt} s, zero-order hold",
             "ours_s": _median(t_ours), "ours_substep_s": c.h, "ours_error_y_m": e_ours_y,
             "ours_error_rel": e_ours,
-            "rk45_s": _median(t_ivp), "rk45_rtol": chosen["rtol"], "rk45_atol": chosen["atol"],
+            "rk45_s": _median(t_ivp), "rk45_runs_s": t_ivp, "ours_runs_s": t_ours,
+            "repeats": repeats, "inner": inner,
+            "rk45_rtol": chosen["rtol"], "rk45_atol": chosen["atol"],
             "rk45_error_y_m": chosen["error_y_m"], "rk45_error_rel": chosen["error_rel"],
             "rk45_nfev": chosen["nfev"], "rk45_scan": scan,
             "reference": {"method": "DOP853", "rtol": 1e-10, "atol": (1e-10 * mag).tolist(),
