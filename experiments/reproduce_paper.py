@@ -5,8 +5,9 @@
 writes DIR/summary.json (the shape fixed by the project), DIR/table2.md (our indices beside the
 paper's), DIR/variants.json (the runs that explain where and why the paper does not reproduce as
 written: the paper's x1(0) = 1 m, C1 at a 1 ms control period, the example listing's filter
-exponent, literal readings of C2, Example 2's infeasible starts) and PNG analogues of Figs. 2-14.
-Deterministic: Example 3's noise comes from seed 0 (the generator HydroServo-v0 uses).
+exponent, literal readings of C2, Example 2's infeasible starts; each failing run also from eight
+starts displaced by 1e-12 to 1e-9 m, since a run that winds up is chaotic) and PNG analogues of
+Figs. 2-14. Deterministic: Example 3's noise comes from seed 0 (the generator HydroServo-v0 uses).
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ PAPER_TABLE2 = {"C1": (0.0008, 0.0003), "C2": (0.0237, 0.0158), "C3": (0.0871, 0
 EXAMPLE2_STARTS = (-0.45, -0.3, -0.15, 0.0, 0.1, 0.25, 0.4, 0.55)
 EXAMPLE2_INFEASIBLE = (-0.6, 0.7)
 EXAMPLE3_SEED = 0
+# starts displaced by these few nm to pm: a failing run that winds up is chaotic, and whether it
+# leaves the bounds or stays in them with Mz ~ 1 m changes with the last bits of the arithmetic
+PERTURBATIONS_M = (-1e-9, -1e-10, -1e-11, -1e-12, 1e-12, 1e-11, 1e-10, 1e-9)
 
 
 def _indices(tr: Trajectory, sc: Scenario) -> dict[str, Any]:
@@ -95,6 +99,20 @@ def example3() -> tuple[dict[str, Any], dict[str, Trajectory], Scenario]:
     return res, runs, sc
 
 
+def _perturbed(name: str, sc: Scenario, y0: float, **gains: Any) -> dict[str, Any]:
+    """Controller `name` on sc from y0 + d for each d in PERTURBATIONS_M: which runs end early
+    (and when) and the Mz of those that complete."""
+    ended, mz = [], []
+    for d in PERTURBATIONS_M:
+        ind = _indices(rollout(make_controller(name, sc, **gains), sc, y0=y0 + d), sc)
+        if ind["Mz"] is None:
+            ended.append(ind["ended_at_s"])
+        else:
+            mz.append(ind["Mz"])
+    return {"perturbations_m": list(PERTURBATIONS_M), "n_runs": len(PERTURBATIONS_M),
+            "n_ended_early": len(ended), "ended_at_s": ended, "Mz_of_completed_m": mz}
+
+
 def variants() -> dict[str, Any]:
     """Runs beside the table that say where the paper does not reproduce as written, and why."""
     out: dict[str, Any] = {}
@@ -113,7 +131,8 @@ def variants() -> dict[str, Any]:
                        "alpha2_0_m_s2": float(first[S_ALPHA2]),
                        "share_of_time_at_pressure_limits": float(np.mean(
                            (tr[L_P1] <= p.return_pressure + 1.0) | (tr[L_P1] >= p.supply_pressure - 1.0)
-                           | (tr[L_P2] <= p.return_pressure + 1.0) | (tr[L_P2] >= p.supply_pressure - 1.0)))}
+                           | (tr[L_P2] <= p.return_pressure + 1.0) | (tr[L_P2] >= p.supply_pressure - 1.0))),
+                       "perturbed_starts": _perturbed(name, sc, sc.y0)}
     out["example1_paper_start"] = start
     # C1 at the environment's 1 ms control period, and with the example listing's k = 2.
     for label, sc_kw, c_kw in (("C1_1ms", {"control_period": 1e-3}, {}),
@@ -123,6 +142,8 @@ def variants() -> dict[str, Any]:
         tr = rollout(make_controller("C1", s, **c_kw), s)
         out[f"example1_{label}"] = {**_indices(tr, s), "mean_abs_u_V": float(np.mean(np.abs(tr[L_U]))),
                                     "M3_end": float(tr.diag[tr.n_steps, S_M3])}
+        if sc_kw:  # the failing 1 ms runs
+            out[f"example1_{label}"]["perturbed_starts"] = _perturbed("C1", s, s.y0, **c_kw)
     # C2: the literal reading and each of the two choices alone.
     s = make_scenario("example1")
     for label, kw in (("C2_literal", {"scale_by_g3": False, "filter_exponent": 0.0}),
@@ -131,11 +152,14 @@ def variants() -> dict[str, Any]:
                       ("C2_without_g3", {"scale_by_g3": False})):
         tr = rollout(make_controller("C2", s, **kw), s)
         out[f"example1_{label}"] = {**_indices(tr, s), "mean_abs_u_V": float(np.mean(np.abs(tr[L_U])))}
+        if tr.violated:
+            out[f"example1_{label}"]["perturbed_starts"] = _perturbed("C2", s, s.y0, **kw)
     # Example 2 starts next to a bound.
     s2 = make_scenario("example2")
     c1 = make_controller("C1", s2)
     out["example2_infeasible_starts"] = [
-        {"x0_m": y0, **_indices(tr, s2), "e_at_tP_m": _error_at(tr, 1.0)}
+        {"x0_m": y0, **_indices(tr, s2), "e_at_tP_m": _error_at(tr, 1.0),
+         "perturbed_starts": _perturbed("C1", s2, y0)}
         for y0, tr in ((y0, rollout(c1, s2, y0=y0)) for y0 in EXAMPLE2_INFEASIBLE)]
     # Example 3 without noise (the env-policy check uses this) and C1 at 0.1 ms.
     s3 = make_scenario("example3", sigma_y=0.0, sigma_v=0.0, sigma_p1=0.0, sigma_p2=0.0)
