@@ -16,10 +16,13 @@ Figures (targets in TARGETS):
 - ``reproduce_paper_s``: wall time of ``python -m experiments.reproduce_paper --out <tmpdir>``.
 - ``vs_solve_ivp``: wall time of the same closed loop (C1 on example3 without noise, 2 s, 1 ms
   zero-order hold) written with ``scipy.integrate.solve_ivp(method="RK45")`` per period and the
-  controller called in Python between periods, over our compiled ``agents.rollout.rollout``. RK45's
-  rtol/atol are the loosest of a scan whose error against a DOP853 reference (rtol 1e-10) is about
-  ours (within a factor ``ERROR_MATCH``); both errors are reported. ``vs_solve_ivp_substep_1ms``:
-  the same with our RK4 at one sub-step per 1 ms period (its error reported beside it).
+  controller called in Python between periods, over our compiled ``agents.rollout.rollout`` at the
+  default 0.1 ms sub-step. RK45's rtol/atol are the loosest of a scan whose error against a DOP853
+  reference (rtol 1e-10) is about ours (within a factor ``ERROR_MATCH``, in RK45's favour); both
+  errors are reported. Repeats are interleaved (ours, ours at 1 ms, RK45) so that a change of load
+  hits all alike; the figure is the ratio of the medians (``vs_solve_ivp_from_min``: of the
+  minima). ``vs_solve_ivp_substep_1ms``: the same with our RK4 at one sub-step per 1 ms period
+  (its error reported beside it).
 - ``sac_env_fraction``: share of Stable-Baselines3 SAC training wall time (MlpPolicy [64, 64],
   learning_starts 200, train_freq 1, 2000 timesteps, one torch thread) spent inside ``env.step``.
 """
