@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 from hydro_env.disturbance import (
+    N_DIST,
     PHASOR_SHAPE,
     disturbance_eval,
     disturbance_from_phasors,
@@ -36,6 +37,7 @@ from hydro_env.disturbance import (
 )
 from hydro_env.jit import njit
 from hydro_env.params import (
+    N_PLANT,
     P_A,
     P_B,
     P_BE,
@@ -56,6 +58,9 @@ from hydro_env.params import (
 )
 
 N_STATE = 5
+if (N_PLANT, N_DIST) != (17, 8):  # plant_tuple and rk4_period spell the entries out
+    raise ImportError(f"hydro_env.dynamics expects 17 plant and 8 disturbance entries, the arrays "
+                      f"have {N_PLANT} and {N_DIST}: update plant_tuple and rk4_period")
 # the integrator's scratch: the disturbance phasors (hydro_env.disturbance.PHASOR_SHAPE)
 WORK_SHAPE = PHASOR_SHAPE
 STATUS_OK = 0
