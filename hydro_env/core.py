@@ -75,7 +75,13 @@ def new_work() -> np.ndarray:
 @njit
 def observe(t, x, normals, noise, ref, bnd, meas):
     """Fill the 12-vector measurement (see hydro_env.measurement) at time t from the true state x."""
+    observe_schedule(t, ref, bnd, meas)
     measure(x, normals, noise, meas)
+
+
+@njit
+def observe_schedule(t, ref, bnd, meas):
+    """The measurement's state-free part at time t: reference, bounds and their rates, t."""
     rbuf = meas[M_YD:M_DDYD + 1]
     reference_eval(ref, t, rbuf)
     bbuf = meas[M_F1:M_DF2 + 1]
@@ -90,9 +96,11 @@ def control_step(t, x, u_cmd, n_sub, h, plant, dist, work, normals, noise, ref, 
 
     Returns STATUS_OK, STATUS_NUMERICAL or STATUS_CONSTRAINT; out = [true error, margin, reward].
     """
-    status = advance_period(t, x, u_cmd, n_sub, h, plant, dist, work)
     t1 = t + n_sub * h
-    observe(t1, x, normals, noise, ref, bnd, meas)
+    # the state-free part first: its sin/exp calls then overlap the integration's latency chain
+    observe_schedule(t1, ref, bnd, meas)
+    status = advance_period(t, x, u_cmd, n_sub, h, plant, dist, work)
+    measure(x, normals, noise, meas)
     err = x[0] - meas[M_YD]
     margin = bound_margin(x[0], meas[M_F1], meas[M_F2])
     out[O_ERROR] = err
