@@ -17,12 +17,18 @@ Figures (targets in TARGETS):
 - ``vs_solve_ivp``: wall time of the same closed loop (C1 on example3 without noise, 2 s, 1 ms
   zero-order hold) written with ``scipy.integrate.solve_ivp(method="RK45")`` per period and the
   controller called in Python between periods, over our compiled ``agents.rollout.rollout`` at the
-  default 0.1 ms sub-step. RK45's rtol/atol are the loosest of a scan whose error against a DOP853
-  reference (rtol 1e-10) is about ours (within a factor ``ERROR_MATCH``, in RK45's favour); both
-  errors are reported. Repeats are interleaved (ours, ours at 1 ms, RK45) so that a change of load
-  hits all alike; the figure is the ratio of the medians (``vs_solve_ivp_from_min``: of the
-  minima). ``vs_solve_ivp_substep_1ms``: the same with our RK4 at one sub-step per 1 ms period
-  (its error reported beside it).
+  default 0.1 ms sub-step, with RK45 at the cheapest setting at least as accurate as ours (error
+  against a DOP853 reference, rtol 1e-10). Settings are scanned in order of cost: rtol from 1e-3
+  to 1e-9 (atol scaled by the states' magnitudes), then ``max_step`` = dt/2, dt/3, dt/4: RK45
+  takes one step per period at every tolerance (the period bounds its step) and its error stalls
+  at about 4 times ours, so it needs ``max_step`` to match. ``vs_solve_ivp_tolerances_only``: the
+  same against the loosest tolerance within ``ERROR_MATCH`` of our error without ``max_step``
+  (RK45 less accurate than ours; the rule of earlier versions). ``vs_solve_ivp_substep_1ms``: our
+  RK4 at one sub-step per period against that cheapest RK45 setting (both errors reported).
+  Repeats are interleaved so that a change of load hits all alike; figures are ratios of medians
+  (``vs_solve_ivp_from_min``: of the minima).
+- ``period_us``: where a closed-loop period goes: the integration alone, and the rollout with the
+  PID and with C1 (us per period, minimum over repeats).
 - ``sac_env_fraction``: share of Stable-Baselines3 SAC training wall time (MlpPolicy [64, 64],
   learning_starts 200, train_freq 1, 2000 timesteps, one torch thread) spent inside ``env.step``.
 """
@@ -47,10 +53,10 @@ import numpy as np
 
 import hydro_env  # noqa: F401  (registers HydroServo-v0)
 from agents.controller import make_controller
-from agents.rollout import L_P1, L_P2, L_V, L_Y, rollout
+from agents.rollout import L_P1, L_P2, L_U, L_V, L_Y, rollout
 from hydro_env.atomic import atomic_write_json
 from hydro_env.core import CoreArrays, control_step, new_work, observe
-from hydro_env.dynamics import STATUS_OK, plant_rhs
+from hydro_env.dynamics import STATUS_OK, advance_period, plant_rhs
 from hydro_env.jit import njit
 from hydro_env.scenarios import make_scenario
 
@@ -59,6 +65,7 @@ TARGETS = {"step_vs_pendulum": ("<=", 1.5), "substeps_per_s": (">=", 2e6),
            "sac_env_fraction": ("<=", 0.1)}
 REPO = Path(__file__).resolve().parent.parent
 ERROR_MATCH = 10.0
+RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 NOISE_OFF = {"sigma_y": 0.0, "sigma_v": 0.0, "sigma_p1": 0.0, "sigma_p2": 0.0}
 
 
@@ -191,6 +198,40 @@ def bench_substeps(n_plants: int = 64, n_steps: int = 1000, repeats: int = 5) ->
     return res
 
 
+@njit
+def _integration_loop(n_steps, x, u, n_sub, h, dt, plant, dist, work):
+    """The plant alone over n_steps periods under the held commands u[k] (no controller)."""
+    n_ok = 0
+    for k in range(n_steps):
+        if advance_period(k * dt, x, u[k], n_sub, h, plant, dist, work) == STATUS_OK:
+            n_ok += 1
+    return n_ok
+
+
+def bench_period(repeats: int = 15) -> dict[str, Any]:
+    """Where one closed-loop period goes (example3 without noise, 2000 periods, us per period,
+    minimum over repeats): the integration alone under C1's recorded commands, and the whole
+    rollout with the PID and with C1."""
+    sc = make_scenario("example3", duration=2.0, **NOISE_OFF)
+    c = CoreArrays.from_scenario(sc)
+    u = rollout(make_controller("C1", sc), sc)[L_U][:-1].copy()
+    times: dict[str, list[float]] = {"integration": [], "rollout_pid": [], "rollout_c1": []}
+    pid, c1 = make_controller("PID", sc), make_controller("C1", sc)
+    work = new_work()
+    for r in range(repeats + 1):
+        x = c.x0.copy()
+        t0 = time.perf_counter()
+        _integration_loop(c.n_steps, x, u, c.n_sub, c.h, c.dt, c.plant, c.dist, work)
+        t_int = time.perf_counter() - t0
+        t_pid, t_c1 = _timed(lambda: rollout(pid, sc)), _timed(lambda: rollout(c1, sc))
+        if r > 0:  # the first call compiles or loads the kernel
+            for k, v in (("integration", t_int), ("rollout_pid", t_pid), ("rollout_c1", t_c1)):
+                times[k].append(v)
+    us = {k: min(v) / c.n_steps * 1e6 for k, v in times.items()}
+    return {"period_us": {**us, "integration_per_substep": us["integration"] / c.n_sub,
+                          "n_sub": c.n_sub}}
+
+
 # --------------------------------------------------------------------------- reproduce_paper_s
 def bench_reproduce(runs: int = 2, timeout: float = 300.0) -> dict[str, Any]:
     """The first run is the figure; a second shows how much of it was numba compilation (the
@@ -258,7 +299,7 @@ def _python_rhs(sc: Any) -> Callable[[float, np.ndarray, float], list[float]]:
 
 
 def _ivp_closed_loop(sc: Any, method: str, rtol: float, atol: np.ndarray,
-                     rhs: Callable[..., Any]) -> tuple[np.ndarray, int]:
+                     rhs: Callable[..., Any], max_step: float = math.inf) -> tuple[np.ndarray, int]:
     """C1 on sc with solve_ivp over each control period (zero-order hold); states at the periods."""
     from scipy.integrate import solve_ivp
 
@@ -275,7 +316,8 @@ def _ivp_closed_loop(sc: Any, method: str, rtol: float, atol: np.ndarray,
         xs[:4] = s
         observe(t, xs, normals, c.noise, c.ref, c.bounds, meas)
         u = min(max(ctrl(meas) / c.u_max, -1.0), 1.0) * c.u_max
-        sol = solve_ivp(rhs, (t, t + c.dt), s, method=method, rtol=rtol, atol=atol, args=(u,))
+        sol = solve_ivp(rhs, (t, t + c.dt), s, method=method, rtol=rtol, atol=atol, args=(u,),
+                        max_step=max_step)
         s = sol.y[:, -1]
         states[k + 1] = s
         nfev += sol.nfev
@@ -327,47 +369,58 @@ def bench_solve_ivp(duration: float = 2.0, repeats: int = 7, inner: int = 5) -> 
     ours_1ms()
     x_ours1 = ours_1ms()
     e1_y, e1 = errors(x_ours1)
-    floor = 1e-14  # relative round-off level of the reference itself
-    scan = []
-    chosen = None
-    for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
-        t0 = time.perf_counter()
-        xs, nfev = _ivp_closed_loop(sc, "RK45", rtol, rtol * mag, rhs)
-        el = time.perf_counter() - t0
-        ey, e = errors(xs)
-        scan.append({"rtol": rtol, "atol": (rtol * mag).tolist(), "time_s": el, "nfev": nfev,
-                     "error_y_m": ey, "error_rel": e})
-        if e <= ERROR_MATCH * max(e_ours, floor):
-            chosen = scan[-1]
+    # RK45 settings in order of cost: tolerances first (max_step unbounded), then max_step dt/n.
+    # Each setting is run once for its error; the two rules below pick from this scan.
+    scan: list[dict[str, Any]] = []
+    for n in (1, 2, 3, 4):
+        for rtol in RTOLS:
+            t0 = time.perf_counter()
+            xs, nfev = _ivp_closed_loop(sc, "RK45", rtol, rtol * mag, rhs, c.dt / n if n > 1 else math.inf)
+            el = time.perf_counter() - t0
+            ey, e = errors(xs)
+            scan.append({"rtol": rtol, "atol": (rtol * mag).tolist(), "max_step_s": c.dt / n,
+                         "steps_per_period_at_least": n, "time_s": el, "nfev": nfev,
+                         "error_y_m": ey, "error_rel": e})
+            if e <= e_ours or n > 1:  # with max_step the tolerances do not bind: one rtol is enough
+                break
+        if scan[-1]["error_rel"] <= e_ours:
             break
-    if chosen is None:
-        chosen = scan[-1]
-    # timing: repeats interleaved (ours, ours at 1 ms, RK45), so that a change of load hits all
-    # three alike; each of ours is the median of `inner` back-to-back runs (one run is ~2 ms)
-    t_ivp, t_ours, t_ours1 = [chosen["time_s"]], [], []
-    for r in range(repeats):
+    # the headline: the cheapest setting at least as accurate as ours
+    strict = next((r for r in scan if r["error_rel"] <= e_ours), scan[-1])
+    # tolerances alone (the loosest rtol within ERROR_MATCH of our error, max_step unbounded)
+    tol_only = next((r for r in scan if r["steps_per_period_at_least"] == 1
+                     and r["error_rel"] <= ERROR_MATCH * e_ours),
+                    [r for r in scan if r["steps_per_period_at_least"] == 1][-1])
+
+    def rk45(setting: dict[str, Any]) -> Callable[[], Any]:
+        ms = setting["max_step_s"] if setting["steps_per_period_at_least"] > 1 else math.inf
+        return lambda: _ivp_closed_loop(sc, "RK45", setting["rtol"], np.array(setting["atol"]),
+                                        rhs, ms)
+
+    # timing: repeats interleaved (ours, ours at 1 ms, both RK45 settings), so that a change of
+    # load hits all alike; each of ours is the median of `inner` back-to-back runs (~2 ms each)
+    t_strict, t_tol, t_ours, t_ours1 = [], [], [], []
+    for _ in range(repeats):
         t_ours.append(_median([_timed(ours) for _ in range(inner)]))
         t_ours1.append(_median([_timed(ours_1ms) for _ in range(inner)]))
-        if r > 0:
-            t0 = time.perf_counter()
-            _ivp_closed_loop(sc, "RK45", chosen["rtol"], np.array(chosen["atol"]), rhs)
-            t_ivp.append(time.perf_counter() - t0)
+        t_strict.append(_timed(rk45(strict)))
+        t_tol.append(_timed(rk45(tol_only)))
     return {
-        "vs_solve_ivp": _median(t_ivp) / _median(t_ours),
-        "vs_solve_ivp_from_min": min(t_ivp) / min(t_ours),
-        "vs_solve_ivp_substep_1ms": _median(t_ivp) / _median(t_ours1),
+        "vs_solve_ivp": _median(t_strict) / _median(t_ours),
+        "vs_solve_ivp_from_min": min(t_strict) / min(t_ours),
+        "vs_solve_ivp_tolerances_only": _median(t_tol) / _median(t_ours),
+        # our 1 ms sub-step (7.5e-10) is less accurate than RK45 at any setting: its cheapest one
+        "vs_solve_ivp_substep_1ms": _median(t_tol) / _median(t_ours1),
         "solve_ivp": {
-            "ours_substep_1ms_s": _median(t_ours1), "ours_substep_1ms_error_y_m": e1_y,
-            "ours_substep_1ms_error_rel": e1,
             "closed_loop": f"C1 on example3 without noise, {duration} s, {c.n_steps} periods of "
                            f"{c.dt} s, zero-order hold",
-            "ours_s": _median(t_ours), "ours_substep_s": c.h, "ours_error_y_m": e_ours_y,
-            "ours_error_rel": e_ours,
-            "rk45_s": _median(t_ivp), "rk45_runs_s": t_ivp, "ours_runs_s": t_ours,
-            "repeats": repeats, "inner": inner,
-            "rk45_rtol": chosen["rtol"], "rk45_atol": chosen["atol"],
-            "rk45_error_y_m": chosen["error_y_m"], "rk45_error_rel": chosen["error_rel"],
-            "rk45_nfev": chosen["nfev"], "rk45_scan": scan,
+            "ours_s": _median(t_ours), "ours_runs_s": t_ours, "ours_substep_s": c.h,
+            "ours_error_y_m": e_ours_y, "ours_error_rel": e_ours,
+            "ours_substep_1ms_s": _median(t_ours1), "ours_substep_1ms_error_y_m": e1_y,
+            "ours_substep_1ms_error_rel": e1,
+            "rk45": {**strict, "time_s": _median(t_strict), "runs_s": t_strict},
+            "rk45_tolerances_only": {**tol_only, "time_s": _median(t_tol), "runs_s": t_tol},
+            "rk45_scan": scan, "repeats": repeats, "inner": inner,
             "reference": {"method": "DOP853", "rtol": 1e-10, "atol": (1e-10 * mag).tolist(),
                           "time_s": t_ref, "nfev": nfev_ref},
             "error_definition": "max over the control instants of |x - x_ref| divided by the "
@@ -495,7 +548,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     result: dict[str, Any] = {"machine": machine(), "targets": {k: list(v) for k, v in TARGETS.items()}}
-    sections = [("step", bench_step), ("substeps", bench_substeps), ("solve_ivp", bench_solve_ivp),
+    sections = [("step", bench_step), ("substeps", bench_substeps), ("period", bench_period),
+                ("solve_ivp", bench_solve_ivp),
                 ("sac", bench_sac), ("import", bench_import)]
     if not args.skip_reproduce:
         sections.append(("reproduce_paper", bench_reproduce))
@@ -515,6 +569,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     atomic_write_json(args.out, result)
     for name in TARGETS:
         print(_verdict(name, result.get(name)))
+    if result.get("vs_solve_ivp_tolerances_only") is not None:
+        print(f"  (vs_solve_ivp_tolerances_only = {result['vs_solve_ivp_tolerances_only']:.4g}: RK45 by "
+              f"tolerances alone, less accurate than ours; vs_solve_ivp_substep_1ms = "
+              f"{result['vs_solve_ivp_substep_1ms']:.4g})")
     print(f"wrote {args.out} in {result['bench_wall_s']:.1f} s")
     return result
 
