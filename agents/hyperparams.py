@@ -21,7 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hydro_env.validation import check_keywords
+from agents.residual import BASES
+from hydro_env.observation import OBSERVATION_LAYOUTS
+from hydro_env.validation import check_choice, check_keywords
 
 C = TypeVar("C", bound="SACConfig")
 
@@ -86,9 +88,13 @@ class SACConfig:
     # random actions: python -m experiments.probe_residual)
     reference_amplitude_error_scales: float = 3.0
     reference_filter_hz: float = 2.0
+    # the observation layout (hydro_env.observation.OBSERVATION_LAYOUTS): "deployable" drops the time
+    # and the reference phase, for agents that must generalise beyond one trajectory
+    observation: str = "full"
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        set_("observation", check_choice("observation", self.observation, tuple(OBSERVATION_LAYOUTS)))
         set_("agent_period_s", check_real("agent_period_s", self.agent_period_s, 0.0, 1.0, low_open=True))
         set_("torch_threads", check_int("torch_threads", self.torch_threads, 1, 1024))
         set_("learning_rate", check_real("learning_rate", self.learning_rate, 0.0, 1.0, low_open=True))
@@ -146,20 +152,27 @@ class ResidualSACConfig(SACConfig):
     warm-up noise (std of the Gaussian residual tried during ``learning_starts``, while the base
     controller alone, a = 0 on average, fills the buffer), the critic-only ``actor_delay`` (agent
     steps after the warm-up before the actor moves) and the voltage channel's authority, as a factor
-    of C1's own measured mean |u| in the scenario."""
+    of C1's own measured mean |u| in the scenario, and the base controller the residual acts on."""
 
     target_entropy: float | str = -3.0   # below SB3's -dim(A) = -1: less exploration on top of C1
     actor_delay: int = 2_000
     warmup_noise: float = 0.1
     voltage_authority_factor: float = 1.0
+    base_controller: str = "C1"          # agents.residual.BASES: "C1" or "C1-AW"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        set_("base_controller", check_choice("base_controller", self.base_controller, BASES))
         set_("actor_delay", check_int("actor_delay", self.actor_delay, 0))
         set_("warmup_noise", check_real("warmup_noise", self.warmup_noise, 0.0, 1.0))
         set_("voltage_authority_factor",
              check_real("voltage_authority_factor", self.voltage_authority_factor, 1e-3, 1e3))
+
+
+# fields added after runs were committed, with the value those runs had: a configuration at these
+# values hashes as before the fields existed (agents.training.RunConfig.identity)
+LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1"}
 
 
 def read_hyperparams_file(path: str | os.PathLike, accepted_agents: list[str]) -> dict[str, dict]:

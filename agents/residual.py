@@ -19,8 +19,10 @@ C1 runs every control period (1 ms) on the raw measurement; the agent decides ev
   feasible (the pressure-limited acceleration suffices).
 - ``"none"``: no base controller, u = u_max a (pure SAC on the same environment and decision rate).
 
-a = 0 gives C1 exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0). The observation is
-the environment's (see hydro_env.observation) plus four features: symlog(u_C1 / s) (the base action),
+a = 0 gives C1 exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0). On an env that draws
+its scenario from a family, the base controller is rebuilt at every reset for the draw's nominal
+plant. The observation is the environment's (see hydro_env.observation; its layout, "full" or
+"deployable", is the wrapped env's) plus four features: symlog(u_C1 / s) (the base action),
 the previous agent action, d / D and the correction rate dd / (D w_f). Reward: the mean of the
 environment's rewards over the agent period (the termination penalty included).
 """
@@ -117,6 +119,8 @@ class ResidualEnv(gym.Wrapper):
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
+        if self.base_env.family is not None:  # a new draw: the base controller of its nominal plant
+            self.c1 = make_controller(self.base_controller, self.base_env.scenario)
         self.c1.reset()
         self._d[:] = 0.0
         self._prev_a = 0.0

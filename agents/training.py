@@ -36,16 +36,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-from agents.hyperparams import SACConfig, check_int
-from agents.residual import ResidualEnv, make_residual_env
+from agents.hyperparams import LATER_FIELDS, ResidualSACConfig, SACConfig, check_int
+from agents.residual import ResidualEnv
 from agents.sac import AGENT_KINDS, agent_kind, config_differences, make_agent
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
-from hydro_env.observation import OBS_FIELDS
-from hydro_env.scenarios import SCENARIOS, make_scenario
+from hydro_env.families import FAMILY_NAMES, get_family
+from hydro_env.scenario import Scenario
+from hydro_env.scenarios import SCENARIOS
 from hydro_env.validation import check_choice
 
 CONFIG_FORMAT = 2           # config.json without "format" is format 1 (converted on read)
@@ -62,21 +64,47 @@ class RunMismatchError(ValueError):
     """A resume whose arguments describe another run than the one in the folder."""
 
 
+def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
+                 scenario_overrides: dict[str, Any] | None = None, family: str | None = None,
+                 authority_V: float | str | None = None, ref_amplitude: float | None = None
+                 ) -> ResidualEnv:
+    """The residual environment of ``agent`` (its channel, base controller and observation layout
+    from ``config``) on ``scenario`` or, with ``family``, on a new draw of the family at every reset.
+
+    ``authority_V`` and ``ref_amplitude`` [m] default to what ``config`` derives from the scenario
+    (the voltage authority measured on it, "auto"); a trained run passes the values it recorded."""
+    kind = agent_kind(agent)
+    overrides = dict(scenario_overrides or {})
+    if family is not None:
+        env = gym.make("HydroServo-v0", family=family, observation=config.observation, **overrides)
+    else:
+        env = gym.make("HydroServo-v0", scenario=scenario, observation=config.observation, **overrides)
+    sc = env.unwrapped.scenario
+    kw: dict[str, Any] = {"ref_filter_hz": config.reference_filter_hz,
+                          "ref_amplitude": (config.reference_amplitude_error_scales * sc.error_scale
+                                            if ref_amplitude is None else ref_amplitude)}
+    if isinstance(config, ResidualSACConfig):
+        kw["base_controller"] = config.base_controller
+    if kind.channel == "voltage":
+        kw["authority_factor"] = config.voltage_authority_factor
+        if authority_V is not None:
+            kw["authority_V"] = authority_V
+    return ResidualEnv(env, channel=kind.channel, agent_period=config.agent_period_s, **kw)
+
+
 def make_training_env(agent: str, scenario: str, config: SACConfig | None = None,
-                      scenario_overrides: dict[str, Any] | None = None) -> ResidualEnv:
-    """The residual environment of ``agent`` (its channel) in ``scenario``, set up by ``config``
+                      scenario_overrides: dict[str, Any] | None = None, family: str | None = None
+                      ) -> ResidualEnv:
+    """The residual environment of ``agent`` (its channel) in ``scenario`` (or on ``family``, a
+    name of hydro_env.families.FAMILY_NAMES, drawn anew at every reset), set up by ``config``
     (default: the agent's defaults)."""
     kind = agent_kind(agent)
-    check_choice("scenario", scenario, SCENARIOS)
     cfg = kind.default_config() if config is None else config
-    overrides = dict(scenario_overrides or {})
-    sc = make_scenario(scenario, **overrides)
-    kw: dict[str, Any] = {"ref_filter_hz": cfg.reference_filter_hz,
-                          "ref_amplitude": cfg.reference_amplitude_error_scales * sc.error_scale}
-    if kind.channel == "voltage":
-        kw["authority_factor"] = cfg.voltage_authority_factor
-    return make_residual_env(scenario, channel=kind.channel, agent_period=cfg.agent_period_s,
-                             residual_kwargs=kw, **overrides)
+    if family is not None:
+        check_choice("family", family, FAMILY_NAMES)
+        return residual_env(agent, None, cfg, scenario_overrides, family=family)
+    check_choice("scenario", scenario, SCENARIOS)
+    return residual_env(agent, scenario, cfg, scenario_overrides)
 
 
 def resolve_config(config: SACConfig, env: ResidualEnv) -> SACConfig:
@@ -101,7 +129,8 @@ def _jsonable(value: Any) -> Any:
 class RunConfig:
     """What config.json records: the run's arguments, what its environment holds (channel, agent
     period [s], voltage authority [V], reference amplitude [m], observation layout) and the
-    hyperparameters its model holds."""
+    hyperparameters its model holds. A run on a family records the family's name in ``family`` and
+    its base scenario's in ``scenario``."""
 
     agent: str
     scenario: str
@@ -115,27 +144,37 @@ class RunConfig:
     observation_shape: tuple[int, ...]
     hyperparameters: SACConfig
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
+    family: str | None = None
 
     @classmethod
     def of(cls, agent: str, scenario: str, timesteps: int, seed: int, env: ResidualEnv,
-           config: SACConfig, scenario_overrides: dict[str, Any] | None = None) -> RunConfig:
+           config: SACConfig, scenario_overrides: dict[str, Any] | None = None,
+           family: str | None = None) -> RunConfig:
         return cls(agent=agent, scenario=scenario, timesteps=int(timesteps), seed=int(seed),
                    channel=env.channel, agent_period_s=env.agent_period, authority_V=env.authority_V,
                    ref_amplitude_m=env.ref_amplitude,
-                   observation_fields=tuple(OBS_FIELDS) + EXTRA_OBS_FIELDS,
+                   observation_fields=tuple(env.base_env.observation_fields) + EXTRA_OBS_FIELDS,
                    observation_shape=tuple(env.observation_space.shape), hyperparameters=config,
-                   scenario_overrides=_jsonable(dict(scenario_overrides or {})))
+                   scenario_overrides=_jsonable(dict(scenario_overrides or {})), family=family)
+
+    def _record(self) -> dict[str, Any]:
+        """The fields as recorded; the fields added later (``family``, the hyperparameters of
+        LATER_FIELDS) are left out at the value earlier runs had, so that their identity holds."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if d["family"] is None:
+            del d["family"]
+        hp = self.hyperparameters.to_dict()
+        d["hyperparameters"] = {k: v for k, v in hp.items() if k not in LATER_FIELDS or v != LATER_FIELDS[k]}
+        return _jsonable(d)
 
     def to_dict(self) -> dict[str, Any]:
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        d["hyperparameters"] = self.hyperparameters.to_dict()
-        return {"format": CONFIG_FORMAT, **_jsonable(d), "identity": self.identity()}
+        return {"format": CONFIG_FORMAT, **self._record(), "identity": self.identity()}
 
     def identity(self) -> str:
         """SHA-256 over everything but the step budget (a resume may extend it)."""
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "timesteps"}
-        d["hyperparameters"] = self.hyperparameters.to_dict()
-        text = json.dumps(_jsonable(d), sort_keys=True, allow_nan=False)
+        d = self._record()
+        del d["timesteps"]
+        text = json.dumps(d, sort_keys=True, allow_nan=False)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def differences(self, other: RunConfig) -> list[str]:
@@ -171,7 +210,8 @@ class RunConfig:
                       ref_amplitude_m=float(d["ref_amplitude_m"]),
                       observation_fields=tuple(d["observation_fields"]),
                       observation_shape=tuple(int(n) for n in d["observation_shape"]),
-                      hyperparameters=hp, scenario_overrides=dict(d.get("scenario_overrides") or {}))
+                      hyperparameters=hp, scenario_overrides=dict(d.get("scenario_overrides") or {}),
+                      family=d.get("family"))
         except KeyError as e:
             raise RunFileError(f"{source}: the entry {e.args[0]!r} is missing") from None
         except (TypeError, ValueError, AttributeError) as e:
@@ -221,11 +261,19 @@ def _convert_format1(d: dict[str, Any]) -> dict[str, Any]:
 
 def check_compatible(config: RunConfig, env: ResidualEnv, scenario: str | None = None,
                      *, allow_scenario_mismatch: bool = False) -> None:
-    """Raise ValueError naming what differs between a run's configuration and this environment."""
-    got = {"observation_shape": tuple(env.observation_space.shape), "channel": env.channel,
-           "scenario": env.base_env.scenario.name}
-    want = {"observation_shape": config.observation_shape, "channel": config.channel,
-            "scenario": config.scenario}
+    """Raise ValueError naming what differs between a run's configuration and this environment
+    (observation layout and shape, channel, base controller, scenario or family, agent period)."""
+    base = env.base_env
+    fam = base.family.name if base.family is not None else None
+    got = {"observation_fields": tuple(base.observation_fields) + EXTRA_OBS_FIELDS,
+           "observation_shape": tuple(env.observation_space.shape), "channel": env.channel,
+           "scenario": fam if fam is not None else base.scenario.name}
+    want = {"observation_fields": config.observation_fields, "observation_shape": config.observation_shape,
+            "channel": config.channel,
+            "scenario": config.family if config.family is not None else config.scenario}
+    if config.channel != "none":
+        got["base_controller"] = env.base_controller
+        want["base_controller"] = getattr(config.hyperparameters, "base_controller", "C1")
     if allow_scenario_mismatch:
         del got["scenario"]
     for key, value in got.items():
@@ -285,7 +333,7 @@ def load_run(run_dir: str | os.PathLike, env: ResidualEnv | None = None, *, scen
     config = RunConfig.read(run_dir / "config.json")
     if env is None:
         env = make_training_env(config.agent, config.scenario, config.hyperparameters,
-                                config.scenario_overrides)
+                                config.scenario_overrides, family=config.family)
     check_compatible(config, env, scenario, allow_scenario_mismatch=allow_scenario_mismatch)
     path = run_dir / "model.zip"
     model = _load_model(AGENT_KINDS[config.agent].model_class, path, env=env)
@@ -435,11 +483,20 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
           resume: bool = False, checkpoint_every: int = 5_000, tensorboard: bool = False,
           progress_bar: bool = True, stop_at: int | None = None,
           scenario_overrides: dict[str, Any] | None = None, config: SACConfig | None = None,
-          overwrite: bool = False) -> SAC:
+          overwrite: bool = False, family: str | None = None) -> SAC:
     """Train one agent into the run folder ``out`` (see the module docstring for the folder's
-    rules); ``config`` defaults to the agent's defaults. ``stop_at`` ends early (as an interruption
-    would), for resume tests."""
+    rules); ``config`` defaults to the agent's defaults. With ``family`` (a name of
+    hydro_env.families.FAMILY_NAMES) every episode draws a new scenario (domain randomisation) and
+    ``scenario`` must be the family's base scenario or None. ``stop_at`` ends early (as an
+    interruption would), for resume tests."""
     kind = agent_kind(agent)
+    if family is not None:
+        check_choice("family", family, FAMILY_NAMES)
+        base_name = get_family(family).base_scenario.name
+        if scenario not in (None, base_name):
+            raise ValueError(f"scenario = {scenario!r} with family = {family!r}: a family run's scenario "
+                             f"is its base, {base_name!r} (or None)")
+        scenario = base_name
     check_choice("scenario", scenario, SCENARIOS)
     check_int("timesteps", timesteps, 1)
     check_int("seed", seed, 0, SEED_MAX)
@@ -464,9 +521,9 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
     if type(cfg) is not kind.config_class:
         raise TypeError(f"config for agent {agent!r} must be a {kind.config_class.__name__}, "
                         f"got {type(cfg).__name__}")
-    env = make_training_env(agent, scenario, cfg, scenario_overrides)
+    env = make_training_env(agent, scenario, cfg, scenario_overrides, family=family)
     cfg = resolve_config(cfg, env)
-    run = RunConfig.of(agent, scenario, timesteps, seed, env, cfg, scenario_overrides)
+    run = RunConfig.of(agent, scenario, timesteps, seed, env, cfg, scenario_overrides, family=family)
     if old is not None:
         diffs = run.differences(old)
         if diffs:

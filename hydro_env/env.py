@@ -13,9 +13,16 @@ from hydro_env.constraint import bound_margin
 from hydro_env.core import O_ERROR, O_MARGIN, O_REWARD, CoreArrays, SimArrays, new_sim, observe_sim, step_sim
 from hydro_env.dynamics import X_Y
 from hydro_env.families import get_family
-from hydro_env.family import ScenarioFamily, scenario_from_draw
+from hydro_env.family import FamilyMixture, ScenarioFamily, scenario_from_draw
 from hydro_env.measurement import M_F1, M_F2, M_YD, MEASUREMENT_FIELDS
-from hydro_env.observation import N_OBS, OBS_LIMIT, learner_observation
+from hydro_env.observation import (
+    N_OBS,
+    OBS_LIMIT,
+    OBSERVATION_LAYOUTS,
+    deployable_scales,
+    layout_index,
+    learner_observation,
+)
 from hydro_env.saturation import clip_unit
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
@@ -67,7 +74,9 @@ class HydroServoEnv(gym.Env):
     ValueError.
 
     **Observation space**: ``Box(-20, 20, (14,), float32)``, order-one features of the noisy
-    measurement (see :mod:`hydro_env.observation` for the layout). Scripted controllers read the raw
+    measurement (see :mod:`hydro_env.observation` for the layout); with ``observation="deployable"``
+    ``Box(-20, 20, (11,), float32)``: no time, no reference phase, fixed scales
+    (:attr:`observation_fields` names the slots). Scripted controllers read the raw
     SI measurement instead through :attr:`measurement` (layout :data:`MEASUREMENT_FIELDS`).
 
     **Reward**: ``-log(1 + |y - yd| / error_scale)`` per step, true position error, zero when exact;
@@ -82,11 +91,14 @@ class HydroServoEnv(gym.Env):
     ``termination`` on the last step.
 
     **Arguments**: ``scenario`` (a name from :data:`hydro_env.scenarios.SCENARIOS` or a
-    :class:`Scenario`), ``render_mode`` (``None`` or ``"rgb_array"``), and any scenario, plant,
+    :class:`Scenario`), ``render_mode`` (``None`` or ``"rgb_array"``), ``observation`` (a layout of
+    :data:`hydro_env.observation.OBSERVATION_LAYOUTS`: ``"full"``, the default, or
+    ``"deployable"``), and any scenario, plant,
     mismatch, disturbance or noise field as a keyword (``Scenario.accepted_overrides()``), e.g.
     ``gym.make("HydroServo-v0", scenario="example3", sigma_y=0.0, coulomb_force=50.0)``.
     ``reset(options={"y0": 0.2})`` starts from another position. ``family`` (a name of
-    :data:`hydro_env.families.FAMILIES` or a :class:`hydro_env.family.ScenarioFamily`, instead of
+    :data:`hydro_env.families.FAMILIES` or a :class:`hydro_env.family.ScenarioFamily` or
+    :class:`hydro_env.family.FamilyMixture`, instead of
     ``scenario``) draws a new scenario at every reset from the env's generator just seeded (same
     seed, same draw; the keywords apply on top of each draw): :attr:`scenario` is the draw and the
     reset info's ``"scenario"`` its record (:meth:`ScenarioFamily.draw`).
@@ -107,21 +119,26 @@ class HydroServoEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, scenario: str | Scenario | None = None, render_mode: str | None = None,
-                 family: str | ScenarioFamily | None = None, **overrides: Any) -> None:
+                 family: str | ScenarioFamily | FamilyMixture | None = None, observation: str = "full",
+                 **overrides: Any) -> None:
         super().__init__()
-        self.family: ScenarioFamily | None = None
+        self.family: ScenarioFamily | FamilyMixture | None = None
         self._family_overrides = dict(overrides)
         if family is not None:
             if scenario is not None:
                 raise ValueError(f"scenario = {scenario!r} and family = {family!r} exclude each other: "
                                  "a family draws its scenarios from its base")
-            self.family = family if isinstance(family, ScenarioFamily) else get_family(family)
+            self.family = family if isinstance(family, ScenarioFamily | FamilyMixture) else get_family(family)
             scenario = self.family.base_scenario
         self.scenario: Scenario = make_scenario("example3" if scenario is None else scenario, **overrides)
         self.render_mode = check_choice("render_mode", render_mode, [None, "rgb_array"])
         self.core = CoreArrays.from_scenario(self.scenario)
+        self.observation_layout = check_choice("observation", observation, OBSERVATION_LAYOUTS)
+        self._obs_index = layout_index(self.observation_layout)
+        self._obs_scales = self._layout_scales()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(N_OBS,), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(len(self.observation_fields),),
+                                            dtype=np.float32)
         self._sim = new_sim(self.core.x0)
         self._sim_args = tuple(self._sim)  # the same arrays, as the kernels take them from Python
         # and under short names: a named-tuple attribute costs a lookup on every step
@@ -169,6 +186,21 @@ class HydroServoEnv(gym.Env):
 
     measurement_fields = MEASUREMENT_FIELDS
 
+    @property
+    def observation_fields(self) -> tuple[str, ...]:
+        """The names of the observation's slots (the layout's fields)."""
+        return OBSERVATION_LAYOUTS[self.observation_layout]
+
+    @property
+    def observation_scales(self) -> np.ndarray:
+        """The scales the observation divides by (a copy; layout OBS_SCALE_FIELDS): the current
+        scenario's, with the reference's fixed in the "deployable" layout."""
+        return self._obs_scales.copy()
+
+    def _layout_scales(self) -> np.ndarray:
+        s = self.core.obs_scales
+        return deployable_scales(s) if self.observation_layout == "deployable" else s
+
     # ------------------------------------------------------------------ gymnasium API
     def _draw_normals(self) -> None:
         if self.core.noisy:
@@ -186,6 +218,7 @@ class HydroServoEnv(gym.Env):
             self.scenario = scenario_from_draw(draw).with_overrides(**self._family_overrides)
             self.core = CoreArrays.from_scenario(self.scenario)
             self._step_args = (*self.core.model_args, *self._sim)
+            self._obs_scales = self._layout_scales()
         core = self.core if y0 is None else CoreArrays.from_scenario(self.scenario, y0=y0)
         sim = self._sim
         sim.x[:] = core.x0
@@ -204,8 +237,10 @@ class HydroServoEnv(gym.Env):
         return self._observation(), info
 
     def _observation(self) -> np.ndarray:
-        learner_observation(self._meas, self._prev_action, self.core.obs_scales, self._obs)
-        return self._obs.astype(np.float32)
+        learner_observation(self._meas, self._prev_action, self._obs_scales, self._obs)
+        if self._obs_index is None:
+            return self._obs.astype(np.float32)
+        return self._obs[self._obs_index].astype(np.float32)
 
     def step(self, action: Any):
         if self._done:

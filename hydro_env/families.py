@@ -7,6 +7,9 @@
 - ``example3-ood`` and ``mismatch-ood``: wider ranges, out of the two families' distribution:
   starts farther from the reference, faster and larger references, larger mismatch, a slower valve.
 
+- ``envelope-random`` and ``envelope-ood`` (:data:`MIXTURES`): the two pairs mixed, as the envelope
+  suites mix them.
+
 Every range stays inside what the scenarios accept (checked when a family is built) and keeps every
 reference inside Example 3's bounds (|yd| <= 0.05 m against F1, F2 >= 0.2 m).
 """
@@ -15,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-from hydro_env.family import Choice, LogUniform, ReferenceFamily, ScenarioFamily, Uniform
+from hydro_env.family import Choice, FamilyMixture, LogUniform, ReferenceFamily, ScenarioFamily, Uniform
 from hydro_env.validation import check_choice
 
 PI = math.pi
@@ -79,7 +82,20 @@ FAMILIES: dict[str, ScenarioFamily] = {
 }
 
 
-def get_family(name: str) -> ScenarioFamily:
-    """The family called ``name``; unknown names raise, listing the accepted ones."""
-    check_choice("family", name, FAMILIES)
-    return FAMILIES[name]
+# the suites' training distributions: envelope-v0 holds example3-random and mismatch-random conditions
+# in equal numbers, envelope-ood-v0 the two ood families
+MIXTURES: dict[str, FamilyMixture] = {
+    "envelope-random": FamilyMixture(
+        "envelope-random", (FAMILIES["example3-random"], FAMILIES["mismatch-random"]),
+        "example3-random or mismatch-random, one of the two at each draw: what envelope-v0 samples."),
+    "envelope-ood": FamilyMixture(
+        "envelope-ood", (FAMILIES["example3-ood"], FAMILIES["mismatch-ood"]),
+        "example3-ood or mismatch-ood, one of the two at each draw: what envelope-ood-v0 samples."),
+}
+FAMILY_NAMES = (*FAMILIES, *MIXTURES)
+
+
+def get_family(name: str) -> ScenarioFamily | FamilyMixture:
+    """The family or mixture called ``name``; unknown names raise, listing the accepted ones."""
+    check_choice("family", name, FAMILY_NAMES)
+    return FAMILIES[name] if name in FAMILIES else MIXTURES[name]

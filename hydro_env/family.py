@@ -221,6 +221,36 @@ class ScenarioFamily:
         return scenario_from_draw(self.draw(rng))
 
 
+@dataclass(frozen=True)
+class FamilyMixture:
+    """Families drawn from in turn: each draw picks one member uniformly, then draws from it (the
+    record's ``"family"`` names the member). ``base_scenario`` is the first member's: it gives the
+    spaces an environment is built with before its first reset. The envelope suites mix their
+    families in equal numbers; a mixture of the same members is their training distribution."""
+
+    name: str
+    members: tuple[ScenarioFamily, ...]
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        members = tuple(self.members)
+        object.__setattr__(self, "members", members)
+        if not members or not all(isinstance(m, ScenarioFamily) for m in members):
+            raise ValueError(f"mixture {self.name!r}: members must be a non-empty tuple of ScenarioFamily, "
+                             f"got {self.members!r}")
+
+    @property
+    def base_scenario(self) -> Scenario:
+        return self.members[0].base_scenario
+
+    def draw(self, rng: np.random.Generator) -> dict[str, Any]:
+        """One member's :meth:`ScenarioFamily.draw`, the member chosen first from ``rng``."""
+        return self.members[int(rng.integers(len(self.members)))].draw(rng)
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        return scenario_from_draw(self.draw(rng))
+
+
 def scenario_from_draw(draw: Mapping[str, Any]) -> Scenario:
     """The scenario of a record of :meth:`ScenarioFamily.draw` (or of a suite's condition)."""
     kw: dict[str, Any] = dict(draw["overrides"])

@@ -10,6 +10,15 @@ Index: meaning (scale)
 10, 11 sin, cos(omega_ref t)                               (reference phase)
 12 t / duration,  13 previous action (in [-1, 1])
 Every entry is clipped to [-OBS_LIMIT, OBS_LIMIT]; measurement noise makes the observation noisy.
+
+Layouts (:data:`OBSERVATION_LAYOUTS`, the env's ``observation`` argument):
+
+- ``"full"`` (the default): all of the above, scaled by the scenario's own reference (its amplitude
+  a and rate omega_ref), with the phase and the time;
+- ``"deployable"``: only what a deployed controller has: no absolute time and no reference phase
+  (slots 10-12 dropped), and the reference scales fixed (:data:`DEPLOYABLE_REFERENCE_SCALES`, 1 cm
+  at pi rad/s) instead of the drawn reference's, so that one feature means one physical quantity
+  on every scenario of a family. A policy trained on it cannot index a trajectory by time.
 """
 
 from __future__ import annotations
@@ -29,6 +38,22 @@ N_OBS = len(OBS_FIELDS)
 (OB_LOG_ERROR, OB_LOG_ERROR_RATE, OB_Y, OB_YD, OB_DYD, OB_DDYD, OB_MARGIN_LOW, OB_MARGIN_HIGH, OB_P1,
  OB_P2, OB_SIN_PHASE, OB_COS_PHASE, OB_TIME, OB_PREV_ACTION) = range(N_OBS)
 
+# the layouts: name -> the fields kept, in order (each a subsequence of OBS_FIELDS)
+TIME_FIELDS = ("sin_phase", "cos_phase", "time")
+OBSERVATION_LAYOUTS: dict[str, tuple[str, ...]] = {
+    "full": OBS_FIELDS,
+    "deployable": tuple(f for f in OBS_FIELDS if f not in TIME_FIELDS),
+}
+# (amplitude [m], omega [rad/s]) that scale the reference features of the "deployable" layout
+DEPLOYABLE_REFERENCE_SCALES = (0.01, math.pi)
+
+
+def layout_index(layout: str) -> np.ndarray | None:
+    """The slots of the full observation that ``layout`` keeps (None for the full layout itself)."""
+    fields = OBSERVATION_LAYOUTS[layout]
+    return None if fields == OBS_FIELDS else np.array([OBS_FIELDS.index(f) for f in fields])
+
+
 # the layout of observation_scales(): the scales the features are divided by (see its docstring)
 OBS_SCALE_FIELDS = ("error", "y", "velocity", "acceleration", "omega", "duration", "ps", "pr")
 N_OBS_SCALES = len(OBS_SCALE_FIELDS)
@@ -46,6 +71,16 @@ def observation_scales(error_scale: float, y_scale: float, amplitude: float, ome
     s[SC_ERROR], s[SC_Y], s[SC_VELOCITY] = error_scale, y_scale, amp * omega
     s[SC_ACCELERATION], s[SC_OMEGA], s[SC_DURATION] = amp * omega * omega, omega, duration
     s[SC_PS], s[SC_PR] = ps, pr
+    return s
+
+
+def deployable_scales(scales: np.ndarray) -> np.ndarray:
+    """``scales`` (of :func:`observation_scales`) with the reference's rate scales replaced by the
+    fixed :data:`DEPLOYABLE_REFERENCE_SCALES` (the "deployable" layout)."""
+    amp, w = DEPLOYABLE_REFERENCE_SCALES
+    amp = max(amp, float(scales[SC_ERROR]))
+    s = np.array(scales, dtype=np.float64)
+    s[SC_VELOCITY], s[SC_ACCELERATION], s[SC_OMEGA] = amp * w, amp * w * w, w
     return s
 
 
