@@ -7,7 +7,10 @@ u, both over the window) and the fraction of periods at the saturation.
 
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -18,6 +21,7 @@ from agents.residual import ResidualEnv
 from hydro_env.metrics import INDEX_KEYS as INDEX_KEYS  # re-exported: the keys are defined there
 from hydro_env.metrics import VIOLATED, control_effort, tracking_indices
 from hydro_env.scenario import Scenario
+from hydro_env.scenarios import make_scenario
 
 
 def episode_metrics(t: np.ndarray, e: np.ndarray, u: np.ndarray, sc: Scenario,
@@ -92,3 +96,91 @@ def sb3_actor(model: Any) -> Callable[[np.ndarray], np.ndarray]:
         return a
 
     return act
+
+
+# what a run's observation, reward and action mean depends on: a scenario must agree with the run's
+# own on each (name, read from a Scenario, unit)
+SERVED_FIELDS: tuple[tuple[str, Callable[[Scenario], float], str], ...] = (
+    ("error_scale", lambda sc: sc.error_scale, "m"),
+    ("y_scale", lambda sc: sc.y_scale, "m"),
+    ("u_max", lambda sc: sc.u_max, "V"),
+    ("supply_pressure", lambda sc: sc.true_plant.supply_pressure, "Pa"),
+    ("return_pressure", lambda sc: sc.true_plant.return_pressure, "Pa"),
+)
+
+
+def check_servable(run_scenario: Scenario, scenario: Scenario, agent_period_s: float, run: str) -> None:
+    """Raise ValueError unless a run trained on ``run_scenario`` can act on ``scenario``: the same
+    observation scales, saturation and pressures, and a control period that divides its agent
+    period. The message names the value, the run's value and why it matters."""
+    for name, get, unit in SERVED_FIELDS:
+        want, got = get(run_scenario), get(scenario)
+        if not math.isclose(want, got, rel_tol=1e-12):
+            raise ValueError(f"run {run} cannot serve scenario {scenario.name!r}: its {name} = {got!r} "
+                             f"{unit} differs from the run's {want!r} {unit} (the observation, reward and "
+                             "action are scaled by it)")
+    ratio = agent_period_s / scenario.control_period
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise ValueError(f"run {run} cannot serve scenario {scenario.name!r}: its control period "
+                         f"{scenario.control_period!r} s does not divide the run's agent period "
+                         f"{agent_period_s!r} s")
+
+
+class RunEvaluator:
+    """A committed training run, loaded once, evaluated on any scenario it can serve.
+
+    For each scenario the run's environment is rebuilt from its ``config.json``: its channel, base
+    controller, observation layout, agent period and the voltage authority [V] and reference
+    amplitude [m] it recorded (not measured again on the new scenario). A scenario the run cannot
+    serve (:func:`check_servable`) raises ValueError.
+    """
+
+    def __init__(self, run_dir: str | os.PathLike) -> None:
+        from agents.training import load_run
+
+        self.run_dir = Path(run_dir)
+        self.model, self.config = load_run(self.run_dir)
+        cfg = self.config
+        if cfg.family is not None:
+            from hydro_env.families import get_family
+
+            self.trained_on = get_family(cfg.family).base_scenario
+        else:
+            self.trained_on = make_scenario(cfg.scenario, **cfg.scenario_overrides)
+        self.act = sb3_actor(self.model)
+
+    def env(self, scenario: str | Scenario) -> ResidualEnv:
+        """The run's residual environment on ``scenario``, checked against the run."""
+        from agents.training import check_compatible, residual_env
+
+        cfg = self.config
+        sc = make_scenario(scenario)
+        check_servable(self.trained_on, sc, cfg.agent_period_s, str(self.run_dir))
+        env = residual_env(cfg.agent, sc, cfg.hyperparameters,
+                           authority_V=cfg.authority_V if cfg.channel == "voltage" else None,
+                           ref_amplitude=cfg.ref_amplitude_m)
+        check_compatible(cfg, env, allow_scenario_mismatch=True)
+        return env
+
+    def evaluate(self, scenario: str | Scenario, seeds: list[int]) -> list[dict[str, Any]]:
+        """One deterministic episode per seed: the metrics of :func:`episode_metrics` (``Az``,
+        ``Mz``, ``Sz``, ``RMSE``, ``violated``, control effort) plus ``ended_early`` (the episode
+        stopped before the scenario's duration)."""
+        env = self.env(scenario)
+        sc = env.base_env.scenario
+        try:
+            out = []
+            for seed in seeds:
+                (metrics,), _ = evaluate_residual(env, self.act, [int(seed)])
+                metrics["ended_early"] = bool(env.base_env.time < sc.duration - 0.5 * sc.control_period)
+                out.append(metrics)
+        finally:
+            env.close()
+        return out
+
+
+def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int]
+                 ) -> list[dict[str, Any]]:
+    """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`):
+    per-seed metrics with at least ``Az``, ``Mz``, ``violated`` and ``ended_early``."""
+    return RunEvaluator(run_dir).evaluate(scenario, seeds)

@@ -94,32 +94,22 @@ def scripted_result(name: str, sc: Scenario, seed: int) -> dict[str, Any]:
     return _result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
 
 
-def agent_results(run_dir: str, scenarios: list[Scenario], seeds: list[int]) -> list[dict[str, Any]]:
-    """A trained run (``agents.training.load_run``) on every scenario, one episode each."""
-    from agents.evaluation import evaluate_residual, sb3_actor
-    from agents.residual import make_residual_env
-    from agents.training import agent_kind, check_compatible, load_run
+def condition_result(metrics: dict[str, Any], sc: Scenario) -> dict[str, Any]:
+    """An agent's episode (:meth:`agents.evaluation.RunEvaluator.evaluate`) as a suite result."""
+    status = STATUS_OK
+    if metrics["violated"]:
+        status = 2
+    elif metrics["ended_early"]:
+        status = 1  # ended early without a violation: a numerical failure
+    return _result(metrics, status, sc)
 
-    model, config = load_run(run_dir)
-    cfg = config.hyperparameters
-    kind = agent_kind(config.agent)
-    act = sb3_actor(model)
-    out = []
-    for sc, seed in zip(scenarios, seeds):
-        kw: dict[str, Any] = {"ref_filter_hz": cfg.reference_filter_hz,
-                              "ref_amplitude": cfg.reference_amplitude_error_scales * sc.error_scale}
-        if kind.channel == "voltage":
-            kw["authority_factor"] = cfg.voltage_authority_factor
-        env = make_residual_env(sc, channel=kind.channel, agent_period=cfg.agent_period_s,
-                                residual_kwargs=kw)
-        check_compatible(config, env, allow_scenario_mismatch=True)
-        (metrics,), _ = evaluate_residual(env, act, [seed])
-        status = STATUS_OK if not metrics["violated"] else 2
-        if not metrics["violated"] and env.base_env.time < sc.duration - 0.5 * sc.control_period:
-            status = 1  # ended early without a violation: a numerical failure
-        out.append(_result(metrics, status, sc))
-        env.close()
-    return out
+
+def agent_results(run_dir: str, scenarios: list[Scenario], seeds: list[int]) -> list[dict[str, Any]]:
+    """A trained run (:class:`agents.evaluation.RunEvaluator`) on every scenario, one episode each."""
+    from agents.evaluation import RunEvaluator
+
+    run = RunEvaluator(run_dir)
+    return [condition_result(run.evaluate(sc, [seed])[0], sc) for sc, seed in zip(scenarios, seeds)]
 
 
 def scenario_record(sc: Scenario, condition: dict[str, Any]) -> dict[str, Any]:

@@ -1,6 +1,7 @@
 """Train a SAC agent on HydroServo-v0.
 
-    python -m experiments.train --agent {sac-residual,sac-residual-ref,sac} --scenario NAME \
+    python -m experiments.train --agent {sac-residual,sac-residual-ref,sac} \
+        (--scenario NAME | --family NAME) \
         --timesteps N --seed S --out DIR [--resume | --overwrite] [--tensorboard] \
         [--checkpoint-every N] [--hyperparams FILE] [--set NAME=VALUE ...] \
         [--scenario-set NAME=VALUE ...]
@@ -13,6 +14,9 @@ continues from this run's latest checkpoint (see agents/training.py and docs/tra
 Hyperparameters: the agent's defaults (agents/hyperparams.py), then its section of --hyperparams
 FILE (JSON: {"AGENT": {"NAME": VALUE, ...}}), then each --set NAME=VALUE (VALUE read as JSON,
 else as a string). --scenario-set NAME=VALUE overrides a scenario field (e.g. duration=1.0).
+--family NAME (hydro_env.families.FAMILY_NAMES, e.g. envelope-random) draws a new scenario at every
+episode (domain randomisation); pair it with --set observation=deployable, so that the agent sees no
+time or reference phase.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from agents.hyperparams import read_hyperparams_file
 from agents.sac import AGENT_KINDS, agent_config
 from agents.training import RunFileError, RunMismatchError, train
 from experiments.cli import OutPathError, check_out_dir, int_arg, seed_arg
+from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS, make_scenario
 
 
@@ -45,7 +50,10 @@ def parse_set(items: list[str], option: str = "--set") -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--agent", required=True, choices=sorted(AGENT_KINDS))
-    ap.add_argument("--scenario", default="example3", choices=sorted(SCENARIOS))
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--scenario", default=None, choices=sorted(SCENARIOS), help="default: example3")
+    where.add_argument("--family", default=None, choices=sorted(FAMILY_NAMES),
+                       help="train on a new draw of this family every episode")
     ap.add_argument("--timesteps", type=int_arg(1), default=20_000, help="agent steps (10 ms each)")
     ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--out", required=True)
@@ -66,15 +74,17 @@ def main(argv: list[str] | None = None) -> None:
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
         config = agent_config(a.agent, sections, parse_set(a.set))
         overrides = parse_set(a.scenario_set, "--scenario-set")
-        if overrides:  # refuse a bad field now, not after the run folder is touched
-            make_scenario(a.scenario, **overrides)
+        scenario = a.scenario or (None if a.family else "example3")
+        if overrides and scenario is not None:  # refuse a bad field now, not after the folder is touched
+            make_scenario(scenario, **overrides)
     except (OutPathError, FileNotFoundError, ValueError, TypeError) as e:
         ap.error(str(e))
     try:
-        train(a.agent, a.scenario, a.timesteps, a.seed, out, resume=a.resume, overwrite=a.overwrite,
+        train(a.agent, scenario, a.timesteps, a.seed, out, resume=a.resume, overwrite=a.overwrite,
               checkpoint_every=a.checkpoint_every, tensorboard=a.tensorboard,
-              progress_bar=not a.no_progress, config=config, scenario_overrides=overrides)
-    except (FileExistsError, FileNotFoundError, RunFileError, RunMismatchError) as e:
+              progress_bar=not a.no_progress, config=config, scenario_overrides=overrides,
+              family=a.family)
+    except (FileExistsError, FileNotFoundError, RunFileError, RunMismatchError, ValueError, TypeError) as e:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
     print(f"saved {out}/model.zip")
 

@@ -1,0 +1,650 @@
+"""The generalisation benchmark: residual agents trained on scenario families, measured on the frozen
+envelope suites, against their base controller, the PID and an ILC anchor.
+
+    python -m experiments.generalization --out results/generalization [--config FILE]
+        [--overwrite | --resume] [--summarize] [--backend process|ray] [--address auto|HOST:PORT]
+        [--workers W] [--max-retries R]
+
+The configuration file (default ``experiments/generalization.json``) holds the whole budget: the
+training family (``envelope-random``: a new draw of example3-random or mismatch-random at every
+episode), the base controller the residuals act on, agent steps per run, the learned groups (agent,
+training seeds 0..K-1, optionally another base), hyperparameter overrides per agent, the scripted
+controllers, the suites and the fixed trajectories. Every learned agent observes the "deployable"
+layout (no absolute time, no reference phase: hydro_env.observation).
+
+Jobs (dispatched through ``experiments.backend``; each one's result is kept in a file, so an
+interrupted benchmark continues where it stopped with ``--resume``, and finished runs can be
+committed as they complete):
+
+- one per training run: train into ``runs/<group>/seed<S>/`` (checkpointed: a run cut short resumes
+  from its last checkpoint), then evaluate it on every suite condition (one episode each, seeded
+  with the condition's seed) and on the fixed trajectories (evaluation seeds 10_000 + i);
+  ``job_result.json`` in the run folder;
+- one per scripted controller: the suites and the fixed trajectories (``scripted/<name>.json``);
+- one per fixed trajectory: ILC on the base over repeated episodes (``ilc/<scenario>.json``); ILC
+  learns from repeating one trajectory and has no meaning on the suites' one-shot conditions.
+
+Outputs: ``summary.json`` (schema in :func:`summarize`), ``summary.md``, figures (``az_cdf_*.png``,
+``scatter_*.png``, ``learning_curves.png``, ``fixed_trajectory.png``). ``--summarize`` rewrites them
+from the job results present (a partial benchmark is marked ``"complete": false``).
+
+Statistics. For a learned group every aggregate is computed per training seed over the suite's
+conditions, then averaged over seeds, with the range over seeds beside it; ``win_rate`` is the share
+of conditions where the agent's Az is below the base's, averaged over training seeds. ``cvar10_Az``
+is the mean Az of the worst 10 % of conditions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.residual import BASES
+from agents.sac import AGENT_KINDS, agent_config
+from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
+from experiments.cli import check_out_dir
+from hydro_env.atomic import atomic_write_json, atomic_write_text
+from hydro_env.families import FAMILY_NAMES
+from hydro_env.scenarios import SCENARIOS
+from hydro_env.suites import SUITES
+from hydro_env.validation import check_choice
+
+DEFAULT_CONFIG = Path(__file__).with_name("generalization.json")
+SPEC_FILE = "generalization_spec.json"
+JOB_RESULT = "job_result.json"
+RESULT_ENTRIES = ("runs", "scripted", "ilc", "summary.json", "summary.md", SPEC_FILE)
+EVAL_SEED0 = 10_000
+ILC_SEED0 = 20_000
+AGG_KEYS = ("median_Az", "iqm_Az", "mean_Az", "cvar10_Az", "failure_rate", "violation_rate", "win_rate")
+GOAL_MEDIAN_REDUCTION = 0.5   # the issue's goals on envelope-v0, best residual against its base
+GOAL_WIN_RATE = 0.9
+
+
+# ----------------------------------------------------------------------------- configuration
+@dataclass(frozen=True)
+class LearnedGroup:
+    """Training runs of one agent: ``seeds`` training seeds 0..seeds-1, on ``base`` (None: the
+    benchmark's base; ignored by pure SAC)."""
+
+    name: str
+    agent: str
+    seeds: int
+    base: str | None = None
+
+    def __post_init__(self) -> None:
+        check_choice(f"learned group {self.name!r} agent", self.agent, AGENT_KINDS)
+        if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or not 1 <= self.seeds <= 100:
+            raise ValueError(f"learned group {self.name!r}: seeds = {self.seeds!r}; allowed an integer in "
+                             "[1, 100]")
+        if self.base is not None:
+            check_choice(f"learned group {self.name!r} base", self.base, BASES)
+        if not self.name or "/" in self.name:
+            raise ValueError(f"learned group name {self.name!r} must be non-empty without '/'")
+
+    @property
+    def slug(self) -> str:
+        return self.name.replace(" ", "_")
+
+
+@dataclass(frozen=True)
+class GeneralizationConfig:
+    """The benchmark's budget and design (the configuration file's fields; see the module doc)."""
+
+    family: str
+    base: str
+    timesteps: int
+    learned: tuple[LearnedGroup, ...]
+    scripted: tuple[str, ...]
+    suites: tuple[str, ...]
+    checkpoint_every: int = 10_000
+    hyperparameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    suite_limit: int | None = None
+    fixed_scenarios: tuple[str, ...] = ("mismatch", "example3")
+    fixed_eval_seeds: int = 5
+    fixed_overrides: dict[str, Any] = field(default_factory=dict)
+    ilc_iterations: tuple[int, ...] = (1, 3, 5, 10)
+    workers: int = 2
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        from agents.controller import CONTROLLERS
+        from agents.hyperparams import check_int
+
+        check_choice("family", self.family, FAMILY_NAMES)
+        check_choice("base", self.base, BASES)
+        check_int("timesteps", self.timesteps, 1)
+        check_int("checkpoint_every", self.checkpoint_every, 0)
+        check_int("workers", self.workers, 1, 256)
+        check_int("fixed_trajectory.eval_seeds", self.fixed_eval_seeds, 1, 1000)
+        if self.suite_limit is not None:
+            check_int("suite_limit", self.suite_limit, 1)
+        for s in self.suites:
+            check_choice("suite", s, SUITES)
+        for s in self.fixed_scenarios:
+            check_choice("fixed_trajectory scenario", s, SCENARIOS)
+        for c in self.scripted:
+            check_choice("scripted controller", c, CONTROLLERS)
+        if self.base not in self.scripted:
+            raise ValueError(f"scripted = {list(self.scripted)} must include the base {self.base!r}: every "
+                             "win rate is measured against it")
+        for k in self.ilc_iterations:
+            check_int("ilc_iterations[]", k, 1, 1000)
+        names = [g.name for g in self.learned]
+        if len(set(names)) != len(names) or not names:
+            raise ValueError(f"learned group names {names} must be non-empty and distinct")
+        for agent, section in self.hyperparameters.items():  # refused now, not in a worker later
+            agent_config(agent, {agent: section})
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "configuration") -> GeneralizationConfig:
+        known = {"description", "family", "base", "timesteps", "checkpoint_every", "learned",
+                 "hyperparameters", "scripted", "suites", "suite_limit", "fixed_trajectory", "workers"}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown entries {unknown}; accepted: {sorted(known)}")
+        try:
+            fixed = dict(d.get("fixed_trajectory") or {})
+            learned = tuple(LearnedGroup(**g) for g in d["learned"])
+            return cls(family=d["family"], base=d["base"], timesteps=d["timesteps"], learned=learned,
+                       scripted=tuple(d["scripted"]), suites=tuple(d["suites"]),
+                       checkpoint_every=d.get("checkpoint_every", 10_000),
+                       hyperparameters=dict(d.get("hyperparameters") or {}),
+                       suite_limit=d.get("suite_limit"),
+                       fixed_scenarios=tuple(fixed.get("scenarios", ("mismatch", "example3"))),
+                       fixed_eval_seeds=fixed.get("eval_seeds", 5),
+                       fixed_overrides=dict(fixed.get("scenario_overrides") or {}),
+                       ilc_iterations=tuple(fixed.get("ilc_iterations", (1, 3, 5, 10))),
+                       workers=d.get("workers", 2), description=d.get("description", ""))
+        except KeyError as e:
+            raise ValueError(f"{source}: the entry {e.args[0]!r} is missing") from None
+        except TypeError as e:
+            raise ValueError(f"{source}: {e}") from None
+
+    @classmethod
+    def read(cls, path: str | Path) -> GeneralizationConfig:
+        p = Path(path)
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise FileNotFoundError(f"configuration file {str(p)!r} does not exist") from None
+        except json.JSONDecodeError as e:
+            raise ValueError(f"configuration file {str(p)!r} is not valid JSON: {e}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"configuration file {str(p)!r} must hold a JSON object")
+        return cls.from_dict(data, source=str(p))
+
+    def agent_hyperparameters(self, group: LearnedGroup) -> dict[str, Any]:
+        """The group's configuration as a dict: the agent's defaults, the file's section, then the
+        deployable observation and the group's base (residual agents)."""
+        over: dict[str, Any] = {**self.hyperparameters.get(group.agent, {}), "observation": "deployable"}
+        if AGENT_KINDS[group.agent].channel != "none":
+            over["base_controller"] = group.base or self.base
+        return agent_config(group.agent, overrides=over).to_dict()
+
+    def spec(self) -> dict[str, Any]:
+        """What a resumed benchmark must match: everything but the description and the workers."""
+        return {"family": self.family, "base": self.base, "timesteps": self.timesteps,
+                "checkpoint_every": self.checkpoint_every,
+                "learned": [{"name": g.name, "agent": g.agent, "seeds": g.seeds, "base": g.base}
+                            for g in self.learned],
+                "hyperparameters": {g.name: self.agent_hyperparameters(g) for g in self.learned},
+                "scripted": list(self.scripted), "suites": list(self.suites),
+                "suite_limit": self.suite_limit, "fixed_scenarios": list(self.fixed_scenarios),
+                "fixed_eval_seeds": self.fixed_eval_seeds, "fixed_overrides": self.fixed_overrides,
+                "ilc_iterations": list(self.ilc_iterations)}
+
+    @property
+    def eval_seeds(self) -> list[int]:
+        return [EVAL_SEED0 + i for i in range(self.fixed_eval_seeds)]
+
+
+# ----------------------------------------------------------------------------- jobs
+def make_jobs(cfg: GeneralizationConfig, out: Path) -> list[dict[str, Any]]:
+    """Every job of the benchmark: the scripted ones first (a partial summary needs the base), the
+    training runs, then ILC."""
+    common = {"suites": list(cfg.suites), "suite_limit": cfg.suite_limit,
+              "fixed": list(cfg.fixed_scenarios), "fixed_overrides": cfg.fixed_overrides,
+              "eval_seeds": cfg.eval_seeds}
+    jobs: list[dict[str, Any]] = [{"kind": "scripted", "name": n, "path": str(out / "scripted" / f"{n}.json"),
+                                   **common} for n in cfg.scripted]
+    for g in cfg.learned:
+        for seed in range(g.seeds):
+            d = out / "runs" / g.slug / f"seed{seed}"
+            jobs.append({"kind": "learned", "group": g.name, "agent": g.agent, "seed": seed, "dir": str(d),
+                         "path": str(d / JOB_RESULT), "config": cfg.agent_hyperparameters(g),
+                         "family": cfg.family, "timesteps": cfg.timesteps,
+                         "checkpoint_every": cfg.checkpoint_every, **common})
+    jobs += [{"kind": "ilc", "scenario": s, "base": cfg.base, "iterations": max(cfg.ilc_iterations),
+              "overrides": cfg.fixed_overrides, "path": str(out / "ilc" / f"{s}.json")}
+             for s in cfg.fixed_scenarios]
+    return jobs
+
+
+def _suite_conditions(suite: str, limit: int | None) -> tuple[list[Any], list[dict[str, Any]]]:
+    from hydro_env.suites import load, load_data
+
+    return load(suite)[:limit], load_data(suite)["conditions"][:limit]
+
+
+def _scripted_job(job: dict[str, Any]) -> dict[str, Any]:
+    from experiments.evaluate import scripted_result
+    from hydro_env.scenarios import make_scenario
+
+    suites = {}
+    for suite in job["suites"]:
+        scs, conds = _suite_conditions(suite, job["suite_limit"])
+        suites[suite] = [scripted_result(job["name"], sc, int(c["seed"])) for sc, c in zip(scs, conds)]
+    fixed = {s: [scripted_result(job["name"], make_scenario(s, **job["fixed_overrides"]), seed)
+                 for seed in job["eval_seeds"]] for s in job["fixed"]}
+    return {"name": job["name"], "suites": suites, "fixed": fixed}
+
+
+def _ilc_job(job: dict[str, Any]) -> dict[str, Any]:
+    from agents.ilc import run_ilc
+    from hydro_env.scenarios import make_scenario
+
+    sc = make_scenario(job["scenario"], **job["overrides"])
+    seeds = [ILC_SEED0 + k for k in range(job["iterations"] + 1)]
+    iters = run_ilc(sc, base=job["base"], iterations=job["iterations"], seeds=seeds)
+    keep = ("iteration", "Az", "Mz", "Sz", "violated")
+    return {"scenario": job["scenario"], "base": job["base"], "seeds": seeds,
+            "iterations": [{k: m[k] for k in keep} for m in iters]}
+
+
+def _learned_job(job: dict[str, Any]) -> dict[str, Any]:
+    from agents.evaluation import RunEvaluator
+    from agents.training import train
+    from experiments.evaluate import condition_result
+    from hydro_env.scenarios import make_scenario
+
+    d = Path(job["dir"])
+    config = AGENT_KINDS[job["agent"]].config_class.from_dict(job["config"])
+    t0 = time.perf_counter()
+    train(job["agent"], None, job["timesteps"], job["seed"], d, resume=(d / "config.json").exists(),
+          checkpoint_every=job["checkpoint_every"], progress_bar=False, config=config,
+          family=job["family"])
+    train_s = time.perf_counter() - t0
+    shutil.rmtree(d / "checkpoints", ignore_errors=True)  # the replay buffer is not committed
+    t0 = time.perf_counter()
+    run = RunEvaluator(d)
+    suites = {}
+    for suite in job["suites"]:
+        scs, conds = _suite_conditions(suite, job["suite_limit"])
+        suites[suite] = [condition_result(run.evaluate(sc, [int(c["seed"])])[0], sc)
+                         for sc, c in zip(scs, conds)]
+    fixed = {}
+    for s in job["fixed"]:
+        sc = make_scenario(s, **job["fixed_overrides"])
+        fixed[s] = [condition_result(m, sc) for m in run.evaluate(sc, job["eval_seeds"])]
+    return {"group": job["group"], "agent": job["agent"], "seed": job["seed"], "train_s": train_s,
+            "eval_s": time.perf_counter() - t0, "suites": suites, "fixed": fixed}
+
+
+JOB_KINDS = {"scripted": _scripted_job, "ilc": _ilc_job, "learned": _learned_job}
+
+
+def run_generalization_job(job: dict[str, Any]) -> dict[str, Any]:
+    """A backend job: one of JOB_KINDS."""
+    return JOB_KINDS[job["kind"]](job)
+
+
+def load_results(jobs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The finished jobs' results: {"scripted": {name: r}, "ilc": {scenario: r}, "learned":
+    {group: {seed: r}}}, and the jobs missing."""
+    out: dict[str, Any] = {"scripted": {}, "ilc": {}, "learned": {}, "missing": []}
+    for job in jobs:
+        p = Path(job["path"])
+        if not p.is_file():
+            out["missing"].append(job["path"])
+            continue
+        r = json.loads(p.read_text())
+        if job["kind"] == "scripted":
+            out["scripted"][job["name"]] = r
+        elif job["kind"] == "ilc":
+            out["ilc"][job["scenario"]] = r
+        else:
+            out["learned"].setdefault(job["group"], {})[job["seed"]] = r
+    return out
+
+
+# ----------------------------------------------------------------------------- statistics
+def _az(results: list[dict[str, Any]]) -> np.ndarray:
+    return np.array([r["Az"] for r in results], dtype=float)
+
+
+def aggregate_one(results: list[dict[str, Any]], base: list[dict[str, Any]] | None) -> dict[str, Any]:
+    """experiments.evaluate.aggregate plus the win rate against ``base`` (same conditions)."""
+    from experiments.evaluate import aggregate
+
+    agg: dict[str, Any] = aggregate(results)
+    agg["win_rate"] = None if base is None else float(np.mean(_az(results) < _az(base)))
+    return agg
+
+
+def aggregate_seeds(per_seed: list[list[dict[str, Any]]], base: list[dict[str, Any]]) -> dict[str, Any]:
+    """A learned group: each key averaged over training seeds, with its range over seeds."""
+    aggs = [aggregate_one(r, base) for r in per_seed]
+    out: dict[str, Any] = {k: float(np.mean([a[k] for a in aggs])) for k in AGG_KEYS}
+    out["range_over_seeds"] = {k: [float(min(a[k] for a in aggs)), float(max(a[k] for a in aggs))]
+                               for k in AGG_KEYS}
+    out["seeds"] = len(aggs)
+    return out
+
+
+def summarize(cfg: GeneralizationConfig, res: dict[str, Any], meta: dict[str, Any]) -> dict[str, Any]:
+    """summary.json: ``{"base", "best_residual", "runs": {NAME: [run dirs relative to the output]},
+    "suites": {SUITE: {"aggregate": {NAME: {median_Az, iqm_Az, mean_Az, cvar10_Az, failure_rate,
+    violation_rate, win_rate, ...}}, "conditions": [...], "violations_beyond_base": [...]}},
+    "goals": {...}, "fixed_trajectory": {SCENARIO: {NAME: {...}, "ILC": {...}}}, "complete", "meta"}``.
+    """
+    from hydro_env.suites import load_data
+
+    base = cfg.base
+    scripted, learned = res["scripted"], res["learned"]
+    residual_groups = [g.name for g in cfg.learned
+                       if AGENT_KINDS[g.agent].channel != "none" and (g.base or base) == base]
+    summary: dict[str, Any] = {"base": base, "best_residual": None, "runs": {}, "suites": {},
+                               "complete": not res["missing"], "missing_jobs": res["missing"]}
+    for g in cfg.learned:
+        summary["runs"][g.name] = [f"runs/{g.slug}/seed{s}" for s in sorted(learned.get(g.name, {}))]
+    for suite in cfg.suites:
+        if base not in scripted:
+            break
+        base_res = scripted[base]["suites"][suite]
+        agg: dict[str, Any] = {}
+        for n, r in scripted.items():
+            agg[n] = aggregate_one(r["suites"][suite], None if n == base else base_res)
+            agg[n]["seeds"] = 1
+        per_group: dict[str, list[list[dict[str, Any]]]] = {}
+        for g in cfg.learned:
+            runs = learned.get(g.name, {})
+            if runs:
+                per_group[g.name] = [runs[s]["suites"][suite] for s in sorted(runs)]
+                agg[g.name] = aggregate_seeds(per_group[g.name], base_res)
+        conds = load_data(suite)["conditions"][:cfg.suite_limit]
+        rows, beyond = [], []
+        for i, c in enumerate(conds):
+            row: dict[str, Any] = {"id": c["id"], "seed": c["seed"], "family": c["draw"]["family"],
+                                   "Az": {}, "violated": {}}
+            for n, r in scripted.items():
+                row["Az"][n] = r["suites"][suite][i]["Az"]
+                row["violated"][n] = int(r["suites"][suite][i]["violated"])
+            for n, seeds in per_group.items():
+                row["Az"][n] = [s[i]["Az"] for s in seeds]
+                row["violated"][n] = int(sum(s[i]["violated"] for s in seeds))
+                if row["violated"][n] and not row["violated"][base]:
+                    beyond.append({"condition": c["id"], "name": n, "seeds_violated": row["violated"][n],
+                                   "draw": c["draw"]})
+            rows.append(row)
+        summary["suites"][suite] = {"aggregate": agg, "conditions": rows, "violations_beyond_base": beyond}
+    first = cfg.suites[0] if cfg.suites else None
+    if first in summary["suites"]:
+        agg = summary["suites"][first]["aggregate"]
+        cands = [n for n in residual_groups if n in agg]
+        if cands:
+            best = min(cands, key=lambda n: agg[n]["median_Az"])
+            summary["best_residual"] = best
+            b, a = agg[base], agg[best]
+            reduction = 1.0 - a["median_Az"] / b["median_Az"]
+            summary["goals"] = {
+                "suite": first, "agent": best, "base": base,
+                "median_Az_reduction": reduction,
+                "median_Az_reduction_met": bool(reduction >= GOAL_MEDIAN_REDUCTION),
+                "win_rate": a["win_rate"], "win_rate_met": bool(a["win_rate"] >= GOAL_WIN_RATE),
+                "cvar10_Az": a["cvar10_Az"], "base_cvar10_Az": b["cvar10_Az"],
+                "cvar10_met": bool(a["cvar10_Az"] <= b["cvar10_Az"]),
+                "violation_rate": a["violation_rate"], "base_violation_rate": b["violation_rate"],
+                "violation_met": bool(a["violation_rate"] <= b["violation_rate"]),
+            }
+    summary["fixed_trajectory"] = _fixed_summary(cfg, res, summary["best_residual"])
+    summary["meta"] = meta
+    return summary
+
+
+def _fixed_summary(cfg: GeneralizationConfig, res: dict[str, Any], best: str | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for s in cfg.fixed_scenarios:
+        row: dict[str, Any] = {}
+        for n, r in res["scripted"].items():
+            az = _az(r["fixed"][s])
+            row[n] = {"mean_Az": float(az.mean()), "max_Az": float(az.max()),
+                      "violations": int(sum(m["violated"] for m in r["fixed"][s]))}
+        for n, runs in res["learned"].items():
+            per_seed = [float(_az(runs[k]["fixed"][s]).mean()) for k in sorted(runs)]
+            row[n] = {"mean_Az": float(np.mean(per_seed)), "range_over_seeds": [min(per_seed), max(per_seed)],
+                      "per_seed_Az": per_seed,
+                      "violations": int(sum(m["violated"] for k in runs for m in runs[k]["fixed"][s]))}
+        ilc = res["ilc"].get(s)
+        if ilc is not None:
+            by_k = {m["iteration"]: m for m in ilc["iterations"]}
+            row["ILC"] = {"base": ilc["base"], "Az_by_iteration": {str(k): by_k[k]["Az"] for k in
+                                                                  [0, *cfg.ilc_iterations] if k in by_k},
+                          "violations": int(sum(m["violated"] for m in ilc["iterations"])),
+                          "seeds": ilc["seeds"]}
+            if best is not None and best in row and 5 in by_k:
+                row["best_residual_over_ilc5"] = row[best]["mean_Az"] / by_k[5]["Az"]
+        out[s] = row
+    return out
+
+
+# ----------------------------------------------------------------------------- outputs
+def _g(x: Any) -> str:
+    return "-" if x is None else f"{x:.3g}"
+
+
+def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
+    m = summary["meta"]
+    lines = [f"# Generalisation benchmark ({cfg.timesteps} agent steps per run on {cfg.family}, base "
+             f"{cfg.base}, deployable observation)", "",
+             f"`{m['command']}`; wall time {m['wall_time_s']:.0f} s on {m['machine']}."
+             + ("" if summary["complete"] else f" **Incomplete**: {len(summary['missing_jobs'])} jobs "
+                "missing."), ""]
+    for suite, s in summary["suites"].items():
+        lines += [f"## {suite} ({len(s['conditions'])} conditions)", "",
+                  "Learned: mean over training seeds, [min, max] over seeds for the median.", "",
+                  "| controller | median Az (m) | IQM Az (m) | CVaR10 Az (m) | failure rate | "
+                  "violation rate | win rate vs base | seeds |", "|---|---|---|---|---|---|---|---|"]
+        for n, a in s["aggregate"].items():
+            rng = a.get("range_over_seeds", {}).get("median_Az")
+            med = _g(a["median_Az"]) + ("" if rng is None else f" [{_g(rng[0])}, {_g(rng[1])}]")
+            lines.append(f"| {n} | {med} | {_g(a['iqm_Az'])} | {_g(a['cvar10_Az'])} | "
+                         f"{a['failure_rate']:.3f} | {a['violation_rate']:.3f} | {_g(a['win_rate'])} | "
+                         f"{a['seeds']} |")
+        if s["violations_beyond_base"]:
+            lines += ["", f"Conditions where a learned agent left the bounds and {summary['base']} did "
+                      "not:", ""]
+            lines += [f"- {v['name']} on `{v['condition']}` ({v['seeds_violated']} seeds): "
+                      f"{json.dumps(v['draw']['overrides'])}" for v in s["violations_beyond_base"]]
+        else:
+            lines += ["", f"No learned agent left the bounds on a condition where {summary['base']} did not."]
+        lines.append("")
+    g = summary.get("goals")
+    if g:
+        ok = lambda b: "met" if b else "**not met**"  # noqa: E731
+        lines += [f"## Goals on {g['suite']}: {g['agent']} against {g['base']}", "",
+                  f"- median Az {100 * g['median_Az_reduction']:.1f} % below (goal 50 %): "
+                  f"{ok(g['median_Az_reduction_met'])}",
+                  f"- better on {100 * g['win_rate']:.1f} % of conditions (goal 90 %): "
+                  f"{ok(g['win_rate_met'])}",
+                  f"- CVaR10 Az {_g(g['cvar10_Az'])} m against {_g(g['base_cvar10_Az'])} m: "
+                  f"{ok(g['cvar10_met'])}",
+                  f"- violation rate {g['violation_rate']:.3f} against {g['base_violation_rate']:.3f}: "
+                  f"{ok(g['violation_met'])}", ""]
+    lines += ["## Fixed trajectories (evaluation seeds "
+              f"{cfg.eval_seeds[0]}..{cfg.eval_seeds[-1]}; ILC seeds {ILC_SEED0}+k)", "",
+              "| scenario | controller | mean Az (m) | range over training seeds | violations |",
+              "|---|---|---|---|---|"]
+    for s, row in summary["fixed_trajectory"].items():
+        for n, r in row.items():
+            if n == "ILC":
+                for k, az in r["Az_by_iteration"].items():
+                    lines.append(f"| {s} | ILC on {r['base']}, iteration {k} | {_g(az)} | - | - |")
+            elif isinstance(r, dict):
+                rng = r.get("range_over_seeds")
+                span = "-" if rng is None else f"[{_g(rng[0])}, {_g(rng[1])}]"
+                lines.append(f"| {s} | {n} | {_g(r['mean_Az'])} | {span} | {r['violations']} |")
+        if "best_residual_over_ilc5" in row:
+            lines.append(f"| {s} | {summary['best_residual']} / ILC after 5 | "
+                         f"{row['best_residual_over_ilc5']:.2f} x | | |")
+    return "\n".join(lines) + "\n"
+
+
+def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig) -> list[str]:
+    from experiments.benchmark import learning_curves
+    from experiments.plotting import save_figure
+
+    files = []
+    base, best = summary["base"], summary["best_residual"]
+    for suite, s in summary["suites"].items():
+        def cdf(ax: Any, s: dict[str, Any] = s) -> None:
+            for n in s["aggregate"]:
+                az = np.sort([np.mean(r["Az"][n]) for r in s["conditions"]])
+                ax.step(az, np.arange(1, az.size + 1) / az.size, where="post", label=n)
+            ax.set_xscale("log")
+
+        files.append(save_figure(out / f"az_cdf_{suite}.png", f"{suite}: Az per condition (learned: mean "
+                                 "over training seeds)", "Az (m)", "share of conditions", cdf))
+        if best is not None:
+            def scatter(ax: Any, s: dict[str, Any] = s) -> None:
+                x = np.array([r["Az"][base] for r in s["conditions"]])
+                y = np.array([np.mean(r["Az"][best]) for r in s["conditions"]])
+                fam = [r["family"] for r in s["conditions"]]
+                for f in sorted(set(fam)):
+                    sel = np.array([q == f for q in fam])
+                    ax.scatter(x[sel], y[sel], s=12, label=f)
+                lo, hi = min(x.min(), y.min()), max(x.max(), y.max())
+                ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="equal")
+                ax.set_xscale("log")
+
+            files.append(save_figure(out / f"scatter_{suite}.png", f"{suite}: {best} against {base}",
+                                     f"{base} Az (m)", f"{best} Az (m)", scatter, logy=True))
+
+    def curves(ax: Any) -> None:
+        for g in cfg.learned:
+            cs = learning_curves(sorted((out / "runs" / g.slug).glob("seed*")))
+            if not cs:
+                continue
+            grid = np.linspace(0, min(c[0][-1] for c in cs), 50)
+            ys = np.array([np.interp(grid, c[0], c[1]) for c in cs])
+            ax.plot(grid, ys.mean(0), label=g.name)
+            ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.2)
+
+    files.append(save_figure(out / "learning_curves.png", f"training on {cfg.family} (mean, range over "
+                             "seeds)", "agent steps", "mean reward per step", curves))
+
+    def fixed(ax: Any) -> None:
+        for j, (s, row) in enumerate(summary["fixed_trajectory"].items()):
+            labels, vals = [], []
+            for n, r in row.items():
+                if n == "ILC":
+                    for k, az in r["Az_by_iteration"].items():
+                        labels.append(f"ILC {k}")
+                        vals.append(az)
+                elif isinstance(r, dict):
+                    labels.append(n)
+                    vals.append(r["mean_Az"])
+            xs = np.arange(len(vals)) + j * (len(vals) + 1)
+            ax.bar(xs, vals, label=s)
+            for x, lab in zip(xs, labels):
+                ax.text(x, vals[labels.index(lab)], lab, rotation=90, fontsize=6, va="bottom", ha="center")
+
+    files.append(save_figure(out / "fixed_trajectory.png", "fixed trajectories: Az (learned: mean over "
+                             "seeds; ILC by iteration)", "controller", "Az (m)", fixed, logy=True))
+    return files
+
+
+def write_outputs(cfg: GeneralizationConfig, jobs: list[dict[str, Any]], out: Path, meta: dict[str, Any],
+                  draw: bool = True) -> dict[str, Any]:
+    summary = summarize(cfg, load_results(jobs), meta)
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.md", markdown(summary, cfg))
+    if draw and summary["suites"]:
+        summary["meta"]["figures"] = figures(summary, out, cfg)
+        atomic_write_json(out / "summary.json", summary)
+    return summary
+
+
+# ----------------------------------------------------------------------------- command line
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="the budget and design (JSON)")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--overwrite", action="store_true", help="delete DIR's earlier results first")
+    mode.add_argument("--resume", action="store_true", help="run only the jobs without a result")
+    mode.add_argument("--summarize", action="store_true",
+                      help="rewrite the summary and figures from the results present; run nothing")
+    add_backend_arguments(ap, workers=None)
+    ap.add_argument("--workers", type=int, default=None,
+                    help="worker processes or local Ray CPUs (default: the configuration's)")
+    a = ap.parse_args(argv)
+    try:
+        cfg = GeneralizationConfig.read(a.config)
+        if a.workers is None:
+            a.workers = cfg.workers
+        backend = backend_from_args(a)
+        out = check_out_dir(a.out, option="--out", create=True)
+    except (ValueError, TypeError, FileNotFoundError) as e:
+        ap.error(str(e))
+    spec_path = out / SPEC_FILE
+    present = [e for e in RESULT_ENTRIES if (out / e).exists()]
+    if a.resume or a.summarize:
+        if not spec_path.is_file():
+            ap.exit(2, f"{ap.prog}: error: {out} holds no generalisation benchmark ({SPEC_FILE} missing)\n")
+        if json.loads(spec_path.read_text()) != json.loads(json.dumps(cfg.spec())):
+            ap.exit(2, f"{ap.prog}: error: {spec_path} differs from {a.config}: the benchmark in {out} has "
+                       "another budget or design; use --overwrite or another --out\n")
+    elif present and not a.overwrite:
+        ap.exit(2, f"{ap.prog}: error: {out} holds a benchmark's results {present}: --resume it, or "
+                   "--overwrite\n")
+    elif present:
+        for e in present:
+            p = out / e
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    jobs = make_jobs(cfg, out)
+    command = "python -m experiments.generalization " + " ".join(sys.argv[1:] if argv is None else argv)
+    meta = {"command": command, "config": str(a.config), "machine": f"{platform.machine()}, "
+            f"{__import__('os').cpu_count()} CPUs, {platform.processor() or platform.platform()}",
+            "backend": backend.name, "workers": backend.workers, "jobs": len(jobs)}
+    if a.summarize:
+        meta["wall_time_s"] = float("nan")
+        old = out / "summary.json"
+        if old.is_file():
+            meta["wall_time_s"] = json.loads(old.read_text()).get("meta", {}).get("wall_time_s",
+                                                                                  meta["wall_time_s"])
+        return write_outputs(cfg, jobs, out, meta)
+    atomic_write_json(spec_path, cfg.spec())
+    for sub in ("runs", "scripted", "ilc"):
+        (out / sub).mkdir(exist_ok=True)
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    bar = tqdm(total=len(jobs), desc="generalisation jobs", unit="job", file=sys.stderr)
+
+    def progress(job: dict[str, Any], result: dict[str, Any], reused: bool) -> None:
+        label = job.get("group", job.get("name", job.get("scenario")))
+        extra = f" seed {job['seed']}" if job["kind"] == "learned" else ""
+        bar.update(1)
+        bar.write(f"{'kept' if reused else 'done'}: {job['kind']} {label}{extra}")
+        if not reused:  # a partial summary after every finished job: committed results stay readable
+            write_outputs(cfg, jobs, out, {**meta, "wall_time_s": time.perf_counter() - t0}, draw=False)
+
+    run_jobs(run_generalization_job, jobs, backend, result_path=lambda j: Path(j["path"]),
+             on_result=progress)
+    bar.close()
+    summary = write_outputs(cfg, jobs, out, {**meta, "wall_time_s": time.perf_counter() - t0})
+    print(f"wrote {out}/summary.json, summary.md and figures")
+    return summary
+
+
+if __name__ == "__main__":
+    main()
