@@ -68,12 +68,13 @@ def evaluate_scripted(name: str, scenario: str | Scenario, seeds: list[int],
 
 def evaluate_residual(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | None,
                       seeds: list[int]) -> tuple[list[dict[str, Any]], dict[str, np.ndarray]]:
-    """An agent (``act(obs) -> action``; None = zero action, i.e. C1) on a ResidualEnv."""
-    sc = env.base_env.scenario
-    dt = sc.control_period
+    """An agent (``act(obs) -> action``; None = zero action, i.e. C1) on a ResidualEnv (on a family
+    env, each seed's episode is judged on its own draw)."""
     results, first = [], {}
     for i, seed in enumerate(seeds):
         obs, _ = env.reset(seed=seed)
+        sc = env.base_env.scenario
+        dt = sc.control_period
         es, us = [], []
         while True:
             action = np.zeros(1, dtype=np.float32) if act is None else act(obs)

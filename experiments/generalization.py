@@ -216,13 +216,14 @@ def make_jobs(cfg: GeneralizationConfig, out: Path) -> list[dict[str, Any]]:
               "eval_seeds": cfg.eval_seeds}
     jobs: list[dict[str, Any]] = [{"kind": "scripted", "name": n, "path": str(out / "scripted" / f"{n}.json"),
                                    **common} for n in cfg.scripted]
-    for g in cfg.learned:
-        for seed in range(g.seeds):
-            d = out / "runs" / g.slug / f"seed{seed}"
-            jobs.append({"kind": "learned", "group": g.name, "agent": g.agent, "seed": seed, "dir": str(d),
-                         "path": str(d / JOB_RESULT), "config": cfg.agent_hyperparameters(g),
-                         "family": cfg.family, "timesteps": cfg.timesteps,
-                         "checkpoint_every": cfg.checkpoint_every, **common})
+    # seed by seed across the groups: a benchmark cut short has about as many seeds of each
+    order = [(s, g) for s in range(max(g.seeds for g in cfg.learned)) for g in cfg.learned if s < g.seeds]
+    for seed, g in order:
+        d = out / "runs" / g.slug / f"seed{seed}"
+        jobs.append({"kind": "learned", "group": g.name, "agent": g.agent, "seed": seed, "dir": str(d),
+                     "path": str(d / JOB_RESULT), "config": cfg.agent_hyperparameters(g),
+                     "family": cfg.family, "timesteps": cfg.timesteps,
+                     "checkpoint_every": cfg.checkpoint_every, **common})
     jobs += [{"kind": "ilc", "scenario": s, "base": cfg.base, "iterations": max(cfg.ilc_iterations),
               "overrides": cfg.fixed_overrides, "path": str(out / "ilc" / f"{s}.json")}
              for s in cfg.fixed_scenarios]
@@ -528,18 +529,20 @@ def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig) -> li
             files.append(save_figure(out / f"scatter_{suite}.png", f"{suite}: {best} against {base}",
                                      f"{base} Az (m)", f"{best} Az (m)", scatter, logy=True))
 
+    logs = {g.name: learning_curves(sorted((out / "runs" / g.slug).glob("seed*"))) for g in cfg.learned}
+
     def curves(ax: Any) -> None:
-        for g in cfg.learned:
-            cs = learning_curves(sorted((out / "runs" / g.slug).glob("seed*")))
+        for name, cs in logs.items():
             if not cs:
                 continue
             grid = np.linspace(0, min(c[0][-1] for c in cs), 50)
             ys = np.array([np.interp(grid, c[0], c[1]) for c in cs])
-            ax.plot(grid, ys.mean(0), label=g.name)
+            ax.plot(grid, ys.mean(0), label=name)
             ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.2)
 
     files.append(save_figure(out / "learning_curves.png", f"training on {cfg.family} (mean, range over "
-                             "seeds)", "agent steps", "mean reward per step", curves))
+                             "seeds)", "agent steps", "mean reward per step", curves,
+                             legend=any(logs.values())))
 
     def fixed(ax: Any) -> None:
         for j, (s, row) in enumerate(summary["fixed_trajectory"].items()):

@@ -1,9 +1,12 @@
 """Hyperparameter search for the learned agents with Optuna, on one machine or a Ray cluster.
 
-    python -m experiments.tune --agent sac-residual-ref --scenario mismatch --trials 20 \\
+    python -m experiments.tune --agent sac-residual-ref (--scenario mismatch | --family NAME) --trials 20 \\
         --timesteps 6000 --storage sqlite:///out/tune/study.db --out out/tune [--seeds 2] \\
         [--backend process|ray] [--workers 2] [--study-name NAME] [--eval-seeds 2]
 
+- **Family**: with ``--family NAME`` (hydro_env.families.FAMILY_NAMES) every training episode draws
+  a new scenario, the agents observe the "deployable" layout (no time, no reference phase), and the
+  evaluation episodes are held-out draws of the family (draw and noise from the evaluation seed).
 - **Objective**: the mean evaluation Az (m, steady window, held-out evaluation seeds 20000...) over
   ``--seeds`` K >= 2 training seeds (rl-zoo3 tunes on one seed per trial, rl-zoo3 issue #40, which
   rewards lucky seeds). Lower is better.
@@ -103,13 +106,17 @@ def trial_objective(trial: Any, spec: dict[str, Any]) -> float:
 
     agent = spec["agent"]
     overrides = suggest(trial, agent)
+    if spec.get("family") is not None:  # what a deployed policy has: no time, no reference phase
+        overrides["observation"] = "deployable"
     config = agent_config(agent, spec.get("sections"), overrides)
     eval_seeds = [TUNE_EVAL_SEED0 + i for i in range(spec["eval_seeds"])]
     runs = []
     for s in spec["train_seeds"]:
-        env = make_training_env(agent, spec["scenario"], config, spec["scenario_overrides"])
+        env = make_training_env(agent, spec["scenario"], config, spec["scenario_overrides"],
+                                family=spec.get("family"))
         model = make_agent(agent, env, s, resolve_config(config, env))
-        eval_env = make_training_env(agent, spec["scenario"], config, spec["scenario_overrides"])
+        eval_env = make_training_env(agent, spec["scenario"], config, spec["scenario_overrides"],
+                                     family=spec.get("family"))
         runs.append((model, eval_env))
     chunk = max(1, spec["timesteps"] // spec["evaluations"])
     done = 0
@@ -168,12 +175,14 @@ def best_hyperparams(study: Any, agent: str) -> dict[str, dict[str, Any]]:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     from agents.sac import AGENT_KINDS
+    from hydro_env.families import FAMILY_NAMES
     from hydro_env.scenarios import SCENARIOS
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--agent", required=True, choices=sorted(AGENT_KINDS))
     ap.add_argument("--scenario", default=None, choices=sorted(SCENARIOS))
-    ap.add_argument("--family", default=None, help="a scenario family (not yet supported by training)")
+    ap.add_argument("--family", default=None, choices=sorted(FAMILY_NAMES),
+                    help="train on a new draw of this family every episode")
     ap.add_argument("--trials", type=int_arg(1), required=True, help="finished trials in the study")
     ap.add_argument("--timesteps", type=int_arg(10), required=True, help="agent steps per training run")
     ap.add_argument("--seeds", type=int_arg(2), default=2, help="training seeds per trial (>= 2)")
@@ -193,8 +202,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     a = ap.parse_args(argv)
     if (a.scenario is None) == (a.family is None):
         ap.error("give exactly one of --scenario NAME or --family NAME")
-    if a.family is not None:
-        ap.error(f"--family {a.family!r}: training on scenario families is not available yet; use --scenario")
     try:
         backend = backend_from_args(a)
         out = check_out_dir(a.out)
@@ -209,10 +216,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         sections = read_hyperparams_file(a.hyperparams, sorted(AGENT_KINDS))
     import optuna
 
-    name = a.study_name or f"{a.agent}-{a.scenario}"
+    name = a.study_name or f"{a.agent}-{a.scenario or a.family}"
     optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True)
     overrides = {"duration": 3.0, "steady_window": (1.5, 3.0)} if a.quick else {}
-    spec = {"agent": a.agent, "scenario": a.scenario, "timesteps": a.timesteps, "sections": sections,
+    spec = {"agent": a.agent, "scenario": a.scenario, "family": a.family, "timesteps": a.timesteps,
+            "sections": sections,
             "train_seeds": [a.seed0 + i for i in range(a.seeds)], "eval_seeds": a.eval_seeds,
             "evaluations": a.evaluations, "scenario_overrides": overrides}
     jobs = [{"worker": w, "storage": storage_url, "study_name": name, "trials": a.trials,
@@ -225,7 +233,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                "intermediate": {str(k): v for k, v in t.intermediate_values.items()}}
               for t in study.get_trials(deepcopy=False)]
     result = {"study_name": name, "storage": storage_url, "agent": a.agent, "scenario": a.scenario,
-              "objective": "mean evaluation Az (m) over training seeds", "spec": spec, "trials": trials}
+              "family": a.family, "objective": "mean evaluation Az (m) over training seeds", "spec": spec,
+              "trials": trials}
     complete = [t for t in trials if t["state"] == "COMPLETE"]
     if complete:
         best = best_hyperparams(study, a.agent)
