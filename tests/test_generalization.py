@@ -257,3 +257,22 @@ def test_bad_configuration_is_refused(change: dict, match: str) -> None:
 
     with pytest.raises(ValueError, match=match):
         GeneralizationConfig.from_dict({**TINY, **change})
+
+
+def test_evaluate_run_reproduces_a_committed_condition() -> None:
+    """The committed benchmark's best residual, seed 0, on one envelope-v0 condition: evaluate_run
+    gives the committed Az (the issue's check that the results are the models')."""
+    from agents.evaluation import evaluate_run
+    from hydro_env.suites import load
+
+    root = Path(__file__).resolve().parents[1] / "results" / "generalization"
+    summary = json.loads((root / "summary.json").read_text())
+    name = summary["best_residual"]
+    run = root / summary["runs"][name][0]
+    i = 40  # a mismatch-random condition: friction, valve lag and disturbances drawn
+    row = summary["suites"]["envelope-v0"]["conditions"][i]
+    assert row["family"] == "mismatch-random"
+    (m,) = evaluate_run(run, load("envelope-v0")[i], [row["seed"]])
+    # one machine gives it bit for bit; another CPU may round torch's matrix products differently
+    assert m["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9)
+    assert int(m["violated"]) <= row["violated"][name]

@@ -68,3 +68,17 @@ def test_one_training_seed_is_refused(tmp_path: Path, capsys: pytest.CaptureFixt
         main(["--agent", "sac", "--scenario", "example3", "--trials", "1", "--timesteps", "20",
               "--seeds", "1", "--out", str(tmp_path)])
     assert "outside the allowed range [2" in capsys.readouterr().err
+
+
+def test_tiny_family_study_tunes_a_deployable_agent(tmp_path: Path) -> None:
+    """--family trains on new draws and evaluates on held-out draws; the best file carries the
+    deployable layout, so that training with it on the family sees no time."""
+    from agents.hyperparams import read_hyperparams_file
+
+    result = main(["--agent", "sac-residual-ref", "--family", "envelope-random", "--trials", "1",
+                   "--timesteps", "20", "--evaluations", "1", "--eval-seeds", "1", "--startup-trials", "1",
+                   "--quick", "--out", str(tmp_path)])
+    assert result["family"] == "envelope-random"
+    assert result["study_name"] == "sac-residual-ref-envelope-random"
+    best = read_hyperparams_file(tmp_path / "best_hyperparams.json", ["sac-residual-ref"])
+    assert agent_config("sac-residual-ref", best).observation == "deployable"
