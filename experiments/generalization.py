@@ -30,7 +30,8 @@ from the job results present (a partial benchmark is marked ``"complete": false`
 
 Statistics. For a learned group every aggregate is computed per training seed over the suite's
 conditions, then averaged over seeds, with the range over seeds beside it; ``win_rate`` is the share
-of conditions where the agent's Az is below the base's, averaged over training seeds. ``cvar10_Az``
+of conditions where the agent's Az is below the base's (a group on another base: that base's, named
+in ``win_rate_against``), averaged over training seeds. ``cvar10_Az``
 is the mean Az of the worst 10 % of conditions.
 """
 
@@ -368,9 +369,11 @@ def summarize(cfg: GeneralizationConfig, res: dict[str, Any], meta: dict[str, An
         per_group: dict[str, list[list[dict[str, Any]]]] = {}
         for g in cfg.learned:
             runs = learned.get(g.name, {})
-            if runs:
+            own = g.base or base  # a group on another base is compared with that base
+            if runs and own in scripted:
                 per_group[g.name] = [runs[s]["suites"][suite] for s in sorted(runs)]
-                agg[g.name] = aggregate_seeds(per_group[g.name], base_res)
+                agg[g.name] = aggregate_seeds(per_group[g.name], scripted[own]["suites"][suite])
+                agg[g.name]["win_rate_against"] = own
         conds = load_data(suite)["conditions"][:cfg.suite_limit]
         rows, beyond = [], []
         for i, c in enumerate(conds):
@@ -457,9 +460,11 @@ def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
         for n, a in s["aggregate"].items():
             rng = a.get("range_over_seeds", {}).get("median_Az")
             med = _g(a["median_Az"]) + ("" if rng is None else f" [{_g(rng[0])}, {_g(rng[1])}]")
+            against = a.get("win_rate_against", summary["base"])
+            win = _g(a["win_rate"]) + ("" if a["win_rate"] is None or against == summary["base"]
+                                       else f" (vs {against})")
             lines.append(f"| {n} | {med} | {_g(a['iqm_Az'])} | {_g(a['cvar10_Az'])} | "
-                         f"{a['failure_rate']:.3f} | {a['violation_rate']:.3f} | {_g(a['win_rate'])} | "
-                         f"{a['seeds']} |")
+                         f"{a['failure_rate']:.3f} | {a['violation_rate']:.3f} | {win} | {a['seeds']} |")
         if s["violations_beyond_base"]:
             lines += ["", f"Conditions where a learned agent left the bounds and {summary['base']} did "
                       "not:", ""]
