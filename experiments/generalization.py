@@ -550,6 +550,8 @@ def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig) -> li
                              legend=any(logs.values())))
 
     def fixed(ax: Any) -> None:
+        ticks: list[float] = []
+        names: list[str] = []
         for j, (s, row) in enumerate(summary["fixed_trajectory"].items()):
             labels, vals = [], []
             for n, r in row.items():
@@ -562,11 +564,12 @@ def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig) -> li
                     vals.append(r["mean_Az"])
             xs = np.arange(len(vals)) + j * (len(vals) + 1)
             ax.bar(xs, vals, label=s)
-            for x, lab in zip(xs, labels):
-                ax.text(x, vals[labels.index(lab)], lab, rotation=90, fontsize=6, va="bottom", ha="center")
+            ticks += list(xs)
+            names += labels
+        ax.set_xticks(ticks, names, rotation=90, fontsize=6)
 
     files.append(save_figure(out / "fixed_trajectory.png", "fixed trajectories: Az (learned: mean over "
-                             "seeds; ILC by iteration)", "controller", "Az (m)", fixed, logy=True))
+                             "seeds; ILC by iteration)", "", "Az (m)", fixed, logy=True))
     return files
 
 
