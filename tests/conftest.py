@@ -1,9 +1,22 @@
 """Test configuration: under CI (CI=true), hypothesis draws the same examples on every run, so that a
 red build can be reproduced; locally it explores new examples each time. The two expensive experiment
 runs (the paper reproduction with its figures, a quick benchmark) are made once per session and
-shared by the tests that read them."""
+shared by the tests that read them; under pytest-xdist (the README's ``-n 2``, with ``--dist
+loadgroup`` from pyproject.toml) the tests that read one of them run in one worker, so that each is
+still made once.
+
+Under xdist with a cold numba cache (a fresh clone, or sources just edited), every worker would
+compile the same kernels at the same time, and so would the processes the experiments spawn; so the
+controller compiles the common kernels once, in one process, while the workers collect the tests, and
+the workers wait for it before their first test. A serial run compiles lazily, as before."""
 
 import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -11,6 +24,73 @@ from hypothesis import settings
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI", "").lower() == "true":
     settings.load_profile("ci")
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED_RUNS = ("reproduction", "quick_benchmark")  # the session fixtures below
+WARMUP = "HYDROSERVO_TEST_WARMUP"  # the warm-up's "done" file, for the xdist workers
+WARMUP_SCRIPT = """
+import sys
+from pathlib import Path
+try:
+    import numpy as np
+    from agents.controller import make_controller
+    from agents.rollout import rollout
+    from experiments.backend import warm_numba_cache
+    from hydro_env.scenarios import make_scenario
+    from hydro_env.vector_env import HydroServoVectorEnv
+    warm_numba_cache()  # the env's and the residual env's kernels
+    sc = make_scenario("mismatch_valve", duration=0.03)  # the batch rollout, general plant loop
+    rollout(make_controller("C1", sc), sc, seed=0)
+    vec = HydroServoVectorEnv(num_envs=2, duration=0.03)  # the batch env's kernels
+    vec.reset(seed=0)
+    vec.step(np.zeros(vec.action_space.shape, dtype=vec.action_space.dtype))
+finally:  # done, also when it failed: the tests then compile what they need and report any error
+    Path(sys.argv[1]).touch()
+"""
+
+
+def pytest_configure(config):
+    """On the xdist controller: start the warm-up (see the module docstring). With a warm cache it
+    only loads the kernels, and is done before the workers have collected the tests."""
+    distributed = bool(getattr(config.option, "numprocesses", None))  # -n N, N >= 1
+    jit_off = "1" in (os.environ.get("HYDROSERVO_DISABLE_JIT"), os.environ.get("NUMBA_DISABLE_JIT"))
+    if hasattr(config, "workerinput") or not distributed or jit_off or WARMUP in os.environ:
+        return
+    done = Path(tempfile.mkdtemp(prefix="hydroservo-warmup-")) / "done"
+    config._hydroservo_warmup = subprocess.Popen(
+        [sys.executable, "-c", WARMUP_SCRIPT, str(done)], cwd=ROOT,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.environ[WARMUP] = str(done)  # inherited by the workers, started after this hook
+
+
+def pytest_unconfigure(config):
+    proc = getattr(config, "_hydroservo_warmup", None)
+    if proc is not None:
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        shutil.rmtree(Path(os.environ.pop(WARMUP)).parent, ignore_errors=True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _numba_warmup():
+    """In an xdist worker: wait until the controller's warm-up is done (at most 5 minutes)."""
+    done = os.environ.get(WARMUP)
+    if done:
+        deadline = time.monotonic() + 300
+        while not Path(done).exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Each test that reads a shared run joins that run's xdist group (one worker per group under
+    ``--dist loadgroup``; without xdist the marker does nothing)."""
+    for item in items:
+        for name in SHARED_RUNS:
+            if name in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(name))
 
 
 @pytest.fixture(scope="session")

@@ -23,17 +23,22 @@ np.save(sys.argv[1], tr.log[: tr.n_steps + 1])
 """
 
 
-def _run(out: Path, disable: bool) -> np.ndarray:
+def _start(out: Path, disable: bool) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(REPO))
     env["HYDROSERVO_DISABLE_JIT"] = "1" if disable else "0"
-    subprocess.run([sys.executable, "-c", SCRIPT, str(out)], cwd=REPO, env=env, check=True,
-                   timeout=300)
-    return np.load(out)
+    return subprocess.Popen([sys.executable, "-c", SCRIPT, str(out)], cwd=REPO, env=env)
 
 
 def test_plain_python_kernels_equal_compiled(tmp_path):
-    compiled = _run(tmp_path / "jit.npy", disable=False)
-    python = _run(tmp_path / "py.npy", disable=True)
+    # both processes at once: each is mostly its imports (the plain-Python one never reads numba's cache)
+    runs = {disable: _start(tmp_path / f"{disable}.npy", disable) for disable in (False, True)}
+    try:
+        assert [p.wait(timeout=300) for p in runs.values()] == [0, 0]
+    finally:
+        for p in runs.values():
+            if p.poll() is None:
+                p.kill()
+    compiled, python = (np.load(tmp_path / f"{disable}.npy") for disable in (False, True))
     assert compiled.shape == (31, 11)
     assert np.ptp(compiled[:, 1]) > 0.0  # the plant moved
     np.testing.assert_array_equal(compiled, python)

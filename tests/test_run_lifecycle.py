@@ -186,23 +186,23 @@ def test_train_cli_refuses_an_out_that_is_a_file(tmp_path, capsys):
 def test_kill_and_resume_in_a_folder_with_an_older_runs_checkpoints(tmp_path, capsys):
     """Defect 1 of issue 15, with a real process killed: an older run (seed 0) finished in the
     folder; a seed-1 run there must refuse without --overwrite; with it, it is SIGKILLed after its
-    first checkpoint (500) once an episode after it is logged, and the older run's checkpoint (a
-    newer step, 600) is put back; --resume must then finish the seed-1 run with a consistent log.
+    first checkpoint (200) once an episode after it is logged, and the older run's checkpoint (a
+    newer step, 300) is put back; --resume must then finish the seed-1 run with a consistent log.
     Only the killed run is a subprocess (each start costs torch's import)."""
     out, old = tmp_path / "run", tmp_path / "old"
     args = ["--agent", "sac-residual", "--no-progress", *[f"--set={k}={v}" for k, v in FAST.items()],
             "--scenario-set", "duration=1.0", "--scenario-set", "steady_window=[0.5, 1.0]"]
-    train_cli.main([*args, "--seed", "0", "--timesteps", "600", "--checkpoint-every", "600",
+    train_cli.main([*args, "--seed", "0", "--timesteps", "300", "--checkpoint-every", "300",
                     "--out", str(out)])
     shutil.copytree(out, old)
-    new = [*args, "--seed", "1", "--timesteps", "1500", "--checkpoint-every", "500", "--out", str(out)]
+    new = [*args, "--seed", "1", "--timesteps", "600", "--checkpoint-every", "200", "--out", str(out)]
     with pytest.raises(SystemExit) as refused:
         train_cli.main(new)
     assert refused.value.code == 2 and "--overwrite" in capsys.readouterr().err
     proc = subprocess.Popen([sys.executable, "-m", "experiments.train", *new, "--overwrite"],
                             env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    record, log = out / "checkpoints" / "checkpoint_500.json", out / "monitor.csv"
+    record, log = out / "checkpoints" / "checkpoint_200.json", out / "monitor.csv"
 
     def logged_past_checkpoint() -> bool:
         try:
@@ -216,17 +216,17 @@ def test_kill_and_resume_in_a_folder_with_an_older_runs_checkpoints(tmp_path, ca
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     assert logged_past_checkpoint() and not (out / "model.zip").exists(), "not killed in time"
-    assert latest_checkpoint(out / "checkpoints")[0] == 500
-    assert sum(r["l"] for r in _monitor_rows(log)) > 500  # episodes past the checkpoint: rolled back
+    assert latest_checkpoint(out / "checkpoints")[0] == 200
+    assert sum(r["l"] for r in _monitor_rows(log)) > 200  # episodes past the checkpoint: rolled back
     for f in (old / "checkpoints").iterdir():  # the older run's newer checkpoint
         shutil.copy(f, out / "checkpoints" / f.name)
     with pytest.warns(UserWarning, match="another run"):
         train_cli.main([*new, "--resume"])
     env = make_training_env("sac-residual", "example3", scenario_overrides=SHORT)
     model = load_agent(out, env)
-    assert model.seed == 1 and model.num_timesteps == 1500
+    assert model.seed == 1 and model.num_timesteps == 600
     rows = _monitor_rows(log)
-    assert sum(r["l"] for r in rows) == 1500 and all(r["l"] == 100 for r in rows)
+    assert sum(r["l"] for r in rows) == 600 and all(r["l"] == 100 for r in rows)
     assert all(b["t"] >= a["t"] for a, b in zip(rows, rows[1:]))
 
 
