@@ -70,15 +70,23 @@ def test_one_training_seed_is_refused(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "outside the allowed range [2" in capsys.readouterr().err
 
 
-def test_tiny_family_study_tunes_a_deployable_agent(tmp_path: Path) -> None:
-    """--family trains on new draws and evaluates on held-out draws; the best file carries the
-    deployable layout, so that training with it on the family sees no time."""
-    from agents.hyperparams import read_hyperparams_file
+def test_family_objective_trains_on_draws_with_the_deployable_layout() -> None:
+    """--family's objective in-process (one fixed point): training and evaluation envs draw from the
+    family, and the configuration a best file would carry has the deployable layout."""
+    import math
 
-    result = main(["--agent", "sac-residual-ref", "--family", "envelope-random", "--trials", "1",
-                   "--timesteps", "20", "--evaluations", "1", "--eval-seeds", "1", "--startup-trials", "1",
-                   "--quick", "--out", str(tmp_path)])
-    assert result["family"] == "envelope-random"
-    assert result["study_name"] == "sac-residual-ref-envelope-random"
-    best = read_hyperparams_file(tmp_path / "best_hyperparams.json", ["sac-residual-ref"])
-    assert agent_config("sac-residual-ref", best).observation == "deployable"
+    import optuna
+
+    from experiments.tune import trial_objective
+
+    params = {"learning_rate": 1e-3, "batch_size": 64, "gamma": 0.98, "tau": 0.01, "net_width": 32,
+              "target_entropy": -3.0, "reference_amplitude_error_scales": 3.0, "reference_filter_hz": 2.0}
+    trial = optuna.trial.FixedTrial(params)
+    spec = {"agent": "sac-residual-ref", "scenario": None, "family": "envelope-random", "timesteps": 20,
+            "sections": None, "train_seeds": [100, 101], "eval_seeds": 1, "evaluations": 1,
+            "scenario_overrides": {"duration": 1.0, "steady_window": (0.5, 1.0)}}
+    az = trial_objective(trial, spec)
+    assert math.isfinite(az) and az > 0.0
+    config = trial.user_attrs["config"]
+    assert config["observation"] == "deployable"
+    assert agent_config("sac-residual-ref", overrides=config).observation == "deployable"
