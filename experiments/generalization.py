@@ -385,9 +385,10 @@ def summarize(cfg: GeneralizationConfig, res: dict[str, Any], meta: dict[str, An
             for n, seeds in per_group.items():
                 row["Az"][n] = [s[i]["Az"] for s in seeds]
                 row["violated"][n] = int(sum(s[i]["violated"] for s in seeds))
-                if row["violated"][n] and not row["violated"][base]:
-                    beyond.append({"condition": c["id"], "name": n, "seeds_violated": row["violated"][n],
-                                   "draw": c["draw"]})
+                own = agg[n]["win_rate_against"]
+                if row["violated"][n] and not row["violated"][own]:
+                    beyond.append({"condition": c["id"], "name": n, "base": own,
+                                   "seeds_violated": row["violated"][n], "draw": c["draw"]})
             rows.append(row)
         summary["suites"][suite] = {"aggregate": agg, "conditions": rows, "violations_beyond_base": beyond}
     first = cfg.suites[0] if cfg.suites else None
@@ -466,12 +467,11 @@ def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
             lines.append(f"| {n} | {med} | {_g(a['iqm_Az'])} | {_g(a['cvar10_Az'])} | "
                          f"{a['failure_rate']:.3f} | {a['violation_rate']:.3f} | {win} | {a['seeds']} |")
         if s["violations_beyond_base"]:
-            lines += ["", f"Conditions where a learned agent left the bounds and {summary['base']} did "
-                      "not:", ""]
-            lines += [f"- {v['name']} on `{v['condition']}` ({v['seeds_violated']} seeds): "
-                      f"{json.dumps(v['draw']['overrides'])}" for v in s["violations_beyond_base"]]
+            lines += ["", "Conditions where a learned agent left the bounds and its base did not:", ""]
+            lines += [f"- {v['name']} (base {v['base']}) on `{v['condition']}` ({v['seeds_violated']} "
+                      f"seeds): {json.dumps(v['draw']['overrides'])}" for v in s["violations_beyond_base"]]
         else:
-            lines += ["", f"No learned agent left the bounds on a condition where {summary['base']} did not."]
+            lines += ["", "No learned agent left the bounds on a condition where its base did not."]
         lines.append("")
     g = summary.get("goals")
     if g:
