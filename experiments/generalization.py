@@ -451,6 +451,7 @@ def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
     lines = [f"# Generalisation benchmark ({cfg.timesteps} agent steps per run on {cfg.family}, base "
              f"{cfg.base}, deployable observation)", "",
              f"`{m['command']}`; wall time {m['wall_time_s']:.0f} s on {m['machine']}."
+             + (f" Summary rewritten by `{m['summarized_by']}`." if m.get("summarized_by") else "")
              + ("" if summary["complete"] else f" **Incomplete**: {len(summary['missing_jobs'])} jobs "
                 "missing."), ""]
     for suite, s in summary["suites"].items():
@@ -629,9 +630,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if a.summarize:
         meta["wall_time_s"] = float("nan")
         old = out / "summary.json"
-        if old.is_file():
-            meta["wall_time_s"] = json.loads(old.read_text()).get("meta", {}).get("wall_time_s",
-                                                                                  meta["wall_time_s"])
+        if old.is_file():  # the run's command and wall time stay; this command is recorded beside them
+            before = json.loads(old.read_text()).get("meta", {})
+            meta.update(wall_time_s=before.get("wall_time_s", meta["wall_time_s"]),
+                        command=before.get("command", command), summarized_by=command)
         return write_outputs(cfg, jobs, out, meta)
     atomic_write_json(spec_path, cfg.spec())
     for sub in ("runs", "scripted", "ilc"):
