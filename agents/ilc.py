@@ -50,12 +50,12 @@ from scipy.signal import butter, filtfilt
 
 from agents.controller import make_controller
 from agents.evaluation import episode_metrics
+from agents.residual import BASES  # the base controllers, one table: ILC corrects their reference
 from hydro_env.measurement import M_DDYD, M_DYD, M_F1, M_F2, M_YD
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
 from hydro_env.validation import check_choice, check_fields, check_range
 
-BASES = ("C1", "C1-AW")  # the base controllers ILC corrects the reference of
 Q_ORDER = 2  # the Q filter's Butterworth order (doubled by filtfilt's two passes)
 DEFAULT_SEED0 = 20_000  # seeds[k] = DEFAULT_SEED0 + k by default
 

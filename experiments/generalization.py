@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shutil
 import sys
@@ -625,7 +626,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     jobs = make_jobs(cfg, out)
     command = "python -m experiments.generalization " + " ".join(sys.argv[1:] if argv is None else argv)
     meta = {"command": command, "config": str(a.config), "machine": f"{platform.machine()}, "
-            f"{__import__('os').cpu_count()} CPUs, {platform.processor() or platform.platform()}",
+            f"{os.cpu_count()} CPUs, {platform.processor() or platform.platform()}",
             "backend": backend.name, "workers": backend.workers, "jobs": len(jobs)}
     if a.summarize:
         meta["wall_time_s"] = float("nan")
