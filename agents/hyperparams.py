@@ -27,6 +27,9 @@ from hydro_env.validation import check_choice, check_keywords
 
 C = TypeVar("C", bound="SACConfig")
 
+# the SAC backends: Stable-Baselines3 (torch) and SBX (Stable-Baselines-Jax, the extra [jax])
+ALGOS = ("sb3", "sbx")
+
 
 def check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
     """``value`` if it is an int (not a bool) in [low, high], else TypeError / ValueError naming it."""
@@ -63,7 +66,8 @@ def _auto_or_real(name: str, value: Any, low: float, high: float) -> float | str
 
 @dataclass(frozen=True)
 class SACConfig:
-    """Pure SAC (agent ``"sac"``): SB3's SAC settings plus the environment settings of a run.
+    """Pure SAC (agent ``"sac"``): SAC's settings, its backend (``algo``) and the environment
+    settings of a run.
 
     Units: ``agent_period_s`` in s, ``reference_filter_hz`` in Hz; the rest is dimensionless.
     ``target_entropy = "auto"`` is SB3's -dim(A); a run records the value its model holds (-1.0).
@@ -91,9 +95,13 @@ class SACConfig:
     # the observation layout (hydro_env.observation.OBSERVATION_LAYOUTS): "deployable" drops the time
     # and the reference phase, for agents that must generalise beyond one trajectory
     observation: str = "full"
+    # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, about 3 times the training steps/s
+    # on CPU; docs/training.md)
+    algo: str = "sb3"
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        set_("algo", check_choice("algo", self.algo, ALGOS))
         set_("observation", check_choice("observation", self.observation, tuple(OBSERVATION_LAYOUTS)))
         set_("agent_period_s", check_real("agent_period_s", self.agent_period_s, 0.0, 1.0, low_open=True))
         set_("torch_threads", check_int("torch_threads", self.torch_threads, 1, 1024))
@@ -125,9 +133,11 @@ class SACConfig:
                 "learning_starts": self.learning_starts,
                 "policy_kwargs": {"net_arch": list(self.net_arch)}}
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: every field by name, tuples as lists."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+    def to_dict(self, omit: dict[str, Any] | None = None) -> dict[str, Any]:
+        """JSON-ready: every field by name, tuples as lists; a field of ``omit`` is left out where it
+        holds the value ``omit`` gives (a record written before the field existed had that value)."""
+        d = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        return {k: v for k, v in d.items() if not (omit and k in omit and omit[k] == v)}
 
     @classmethod
     def field_names(cls) -> list[str]:
@@ -172,7 +182,9 @@ class ResidualSACConfig(SACConfig):
 
 # fields added after runs were committed, with the value those runs had: a configuration at these
 # values hashes as before the fields existed (agents.training.RunConfig.identity)
-LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1"}
+# ("algo" came after the generalisation benchmark's committed spec too: ALGO_LATER)
+ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
+LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **ALGO_LATER}
 
 
 def read_hyperparams_file(path: str | os.PathLike, accepted_agents: list[str]) -> dict[str, dict]:

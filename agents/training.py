@@ -43,7 +43,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from agents.hyperparams import LATER_FIELDS, ResidualSACConfig, SACConfig, check_int
 from agents.residual import ResidualEnv
-from agents.sac import AGENT_KINDS, agent_kind, config_differences, make_agent
+from agents.sac import AGENT_KINDS, AgentKind, agent_kind, config_differences, make_agent, saved_backend
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 from hydro_env.families import FAMILY_NAMES, get_family
 from hydro_env.scenario import Scenario
@@ -163,8 +163,7 @@ class RunConfig:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         if d["family"] is None:
             del d["family"]
-        hp = self.hyperparameters.to_dict()
-        d["hyperparameters"] = {k: v for k, v in hp.items() if k not in LATER_FIELDS or v != LATER_FIELDS[k]}
+        d["hyperparameters"] = self.hyperparameters.to_dict(omit=LATER_FIELDS)
         return _jsonable(d)
 
     def to_dict(self) -> dict[str, Any]:
@@ -290,7 +289,20 @@ def check_compatible(config: RunConfig, env: ResidualEnv, scenario: str | None =
                          f"environment has agent_period_s = {env.agent_period!r}")
 
 
-def _load_model(cls: type[SAC], path: Path, **kwargs: Any) -> SAC:
+def _load_model(kind: AgentKind, algo: str, path: Path, **kwargs: Any) -> SAC:
+    """The model in ``path``, loaded by the class of ``kind`` on backend ``algo``; a model file of
+    the other backend is refused with a message instead of SB3's or SBX's unpickling error."""
+    try:
+        saved = saved_backend(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path} is missing") from None
+    except ValueError as e:
+        raise RunFileError(f"{path}: damaged or truncated model file ({e})") from None
+    if saved != algo:
+        raise RunFileError(f"{path} holds a model of backend algo = {saved!r}, but its run is "
+                           f"configured for algo = {algo!r}: a model is loaded only by the backend that "
+                           "trained it (retrain with the other algo, or load the matching run)")
+    cls = kind.model_class(algo)
     try:
         return cls.load(path, **kwargs)
     except FileNotFoundError:
@@ -336,7 +348,7 @@ def load_run(run_dir: str | os.PathLike, env: ResidualEnv | None = None, *, scen
                                 config.scenario_overrides, family=config.family)
     check_compatible(config, env, scenario, allow_scenario_mismatch=allow_scenario_mismatch)
     path = run_dir / "model.zip"
-    model = _load_model(AGENT_KINDS[config.agent].model_class, path, env=env)
+    model = _load_model(AGENT_KINDS[config.agent], config.hyperparameters.algo, path, env=env)
     _check_model_matches(model, config, path)
     return model, config
 
@@ -544,7 +556,7 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
     monitor_path = out / "monitor.csv"
 
     if resume and final.exists():
-        done_model = _load_model(kind.model_class, final, env=env, tensorboard_log=tb)
+        done_model = _load_model(kind, cfg.algo, final, env=env, tensorboard_log=tb)
         _check_model_matches(done_model, run, final)
         if done_model.num_timesteps >= target:
             return done_model  # finished: leave model.zip (and the rest) as it is
@@ -566,7 +578,7 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
         t_start = _rollback_monitor(monitor_path, record)
         monitored = Monitor(env, str(monitor_path), override_existing=False)
         monitored.t_start = t_start  # t keeps counting from the header's t_start
-        model = _load_model(kind.model_class, model_path, env=monitored, tensorboard_log=tb)
+        model = _load_model(kind, cfg.algo, model_path, env=monitored, tensorboard_log=tb)
         _check_model_matches(model, run, model_path)
         if model.num_timesteps != step:
             raise RunFileError(f"{model_path} holds {model.num_timesteps} steps, its record {step}")

@@ -41,7 +41,7 @@ import numpy as np
 from agents.hyperparams import SACConfig, check_int, read_hyperparams_file
 from agents.sac import AGENT_KINDS, agent_config
 from experiments.backend import Backend, add_backend_arguments, run_jobs
-from experiments.cli import check_out_dir, int_arg
+from experiments.cli import add_algo_argument, check_out_dir, int_arg, with_algo
 from experiments.plotting import save_figure
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import INDEX_KEYS
@@ -295,6 +295,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--replot", action="store_true",
                     help="redraw the plots of an existing DIR from its summary and saved models")
     add_backend_arguments(ap, workers=None)
+    add_algo_argument(ap)
     a = ap.parse_args(argv)
     try:
         if a.replot:
@@ -310,7 +311,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         budget = Budget.of(a.quick, timesteps=a.timesteps, seeds=a.seeds, eval_seeds=a.eval_seeds,
                            workers=a.workers, scenarios=a.scenarios)
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
-        configs = agent_configs(budget.quick, sections)
+        configs = agent_configs(budget.quick, with_algo(sections, a.algo, list(LEARNED)))
         backend = Backend(a.backend, budget.workers, a.address, a.max_retries)
         if a.resume:
             check_resumable(out, spec_of(budget, configs))

@@ -140,3 +140,34 @@ def int_arg(low: int, high: int | None = None, *, what: str = "an integer") -> C
 
 SEED_MAX = 2**32 - 1  # numpy's and gymnasium's seeds are unsigned 32-bit integers here
 seed_arg = int_arg(0, SEED_MAX, what="an integer seed")
+
+
+# the SAC backends of agents.hyperparams.ALGOS (repeated here so that parsing loads no agent code;
+# tests/test_cli.py checks that the two agree)
+ALGO_CHOICES = ("sb3", "sbx")
+
+
+def add_algo_argument(ap: argparse.ArgumentParser) -> None:
+    """``--algo sb3|sbx``: the SAC backend of every learned agent, over the hyperparameter files."""
+    ap.add_argument("--algo", choices=ALGO_CHOICES, default=None,
+                    help="SAC backend of every learned agent: sb3 (Stable-Baselines3, torch; the "
+                         "default) or sbx (Stable-Baselines-Jax, the extra [jax]); overrides 'algo' "
+                         "in --hyperparams")
+
+
+def with_algo(sections: dict[str, dict] | None, algo: str | None, agents: list[str]
+              ) -> dict[str, dict]:
+    """Hyperparameter-file sections with ``algo`` set for each of ``agents`` (``algo`` None: as
+    given). Raises ValueError at once when "sbx" is asked for and SBX is not installed."""
+    out = {k: dict(v) for k, v in (sections or {}).items()}
+    if algo is None:
+        return out
+    if algo == "sbx":
+        import importlib.util
+
+        if importlib.util.find_spec("sbx") is None:
+            raise ValueError("--algo sbx needs SBX (Stable-Baselines-Jax), which is not installed: "
+                             "pip install -e \".[jax]\"")
+    for agent in agents:
+        out.setdefault(agent, {})["algo"] = algo
+    return out

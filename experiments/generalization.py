@@ -38,6 +38,7 @@ is the mean Az of the worst 10 % of conditions.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -50,10 +51,11 @@ from typing import Any
 
 import numpy as np
 
+from agents.hyperparams import ALGO_LATER
 from agents.residual import BASES
 from agents.sac import AGENT_KINDS, agent_config
 from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
-from experiments.cli import check_out_dir
+from experiments.cli import add_algo_argument, check_out_dir, with_algo
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS
@@ -190,7 +192,7 @@ class GeneralizationConfig:
         over: dict[str, Any] = {**self.hyperparameters.get(group.agent, {}), "observation": "deployable"}
         if AGENT_KINDS[group.agent].channel != "none":
             over["base_controller"] = group.base or self.base
-        return agent_config(group.agent, overrides=over).to_dict()
+        return agent_config(group.agent, overrides=over).to_dict(omit=ALGO_LATER)
 
     def spec(self) -> dict[str, Any]:
         """What a resumed benchmark must match: everything but the description and the workers."""
@@ -599,9 +601,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     add_backend_arguments(ap, workers=None)
     ap.add_argument("--workers", type=int, default=None,
                     help="worker processes or local Ray CPUs (default: the configuration's)")
+    add_algo_argument(ap)
     a = ap.parse_args(argv)
     try:
         cfg = GeneralizationConfig.read(a.config)
+        if a.algo is not None:  # over the configuration file's sections
+            agents = sorted({g.agent for g in cfg.learned})
+            cfg = dataclasses.replace(cfg, hyperparameters=with_algo(cfg.hyperparameters, a.algo, agents))
         if a.workers is None:
             a.workers = cfg.workers
         backend = backend_from_args(a)

@@ -4,7 +4,7 @@
         (--scenario NAME | --family NAME) \
         --timesteps N --seed S --out DIR [--resume | --overwrite] [--tensorboard] \
         [--checkpoint-every N] [--hyperparams FILE] [--set NAME=VALUE ...] \
-        [--scenario-set NAME=VALUE ...]
+        [--scenario-set NAME=VALUE ...] [--algo sb3|sbx]
 
 Writes DIR/model.zip, DIR/config.json (the configuration, with the hyperparameters the model
 holds), DIR/monitor.csv, periodic checkpoints in DIR/checkpoints/ (model, replay buffer and a
@@ -16,7 +16,7 @@ FILE (JSON: {"AGENT": {"NAME": VALUE, ...}}), then each --set NAME=VALUE (VALUE 
 else as a string). --scenario-set NAME=VALUE overrides a scenario field (e.g. duration=1.0).
 --family NAME (hydro_env.families.FAMILY_NAMES, e.g. envelope-random) draws a new scenario at every
 episode (domain randomisation); pair it with --set observation=deployable, so that the agent sees no
-time or reference phase.
+time or reference phase. --algo sbx trains on SBX (JAX; the extra [jax]) instead of SB3 (torch).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from typing import Any
 from agents.hyperparams import read_hyperparams_file
 from agents.sac import AGENT_KINDS, agent_config
 from agents.training import RunFileError, RunMismatchError, train
-from experiments.cli import OutPathError, check_out_dir, int_arg, seed_arg
+from experiments.cli import OutPathError, add_algo_argument, check_out_dir, int_arg, seed_arg, with_algo
 from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS, make_scenario
 
@@ -68,10 +68,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--scenario-set", action="append", default=[], metavar="NAME=VALUE",
                     help="one scenario override (repeatable), e.g. duration=1.0")
     ap.add_argument("--no-progress", action="store_true")
+    add_algo_argument(ap)
     a = ap.parse_args(argv)
     try:
         out = check_out_dir(a.out, option="--out", create=False)
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
+        sections = with_algo(sections, a.algo, [a.agent])
         config = agent_config(a.agent, sections, parse_set(a.set))
         overrides = parse_set(a.scenario_set, "--scenario-set")
         scenario = a.scenario or (None if a.family else "example3")

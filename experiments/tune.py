@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
-from experiments.cli import OutPathError, check_out_dir, int_arg, seed_arg
+from experiments.cli import OutPathError, add_algo_argument, check_out_dir, int_arg, seed_arg, with_algo
 from hydro_env.atomic import atomic_write_json
 
 TUNE_EVAL_SEED0 = 20_000      # evaluation seeds of tuning: apart from the benchmark's 10000...
@@ -199,6 +199,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--quick", action="store_true", help="short episodes (3 s), for smoke tests")
     ap.add_argument("--out", required=True, type=Path)
     add_backend_arguments(ap, workers=1)
+    add_algo_argument(ap)
     a = ap.parse_args(argv)
     if (a.scenario is None) == (a.family is None):
         ap.error("give exactly one of --scenario NAME or --family NAME")
@@ -214,6 +215,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         from agents.hyperparams import read_hyperparams_file
 
         sections = read_hyperparams_file(a.hyperparams, sorted(AGENT_KINDS))
+    try:
+        sections = with_algo(sections, a.algo, [a.agent]) if a.algo else sections
+    except ValueError as e:
+        ap.error(str(e))
     import optuna
 
     name = a.study_name or f"{a.agent}-{a.scenario or a.family}"

@@ -127,3 +127,29 @@ def test_long_run_writes_its_result(tmp_path):
     out = tmp_path / "sub" / "lr.json"
     r = long_run.main(["--steps", "20", "--scenario", "example3", "--out", str(out)])
     assert out.is_file() and r["steps"] == 20 and len(r["samples"]) == 10
+
+
+def test_algo_choices_are_the_configurations_and_with_algo_sets_every_agent(monkeypatch):
+    from agents.hyperparams import ALGOS
+    from experiments.cli import ALGO_CHOICES, with_algo
+
+    assert ALGO_CHOICES == ALGOS
+    sections = {"sac": {"gamma": 0.9}}
+    got = with_algo(sections, "sb3", ["sac", "sac-residual"])
+    assert got == {"sac": {"gamma": 0.9, "algo": "sb3"}, "sac-residual": {"algo": "sb3"}}
+    assert sections == {"sac": {"gamma": 0.9}}  # the caller's sections are not changed
+    assert with_algo(sections, None, ["sac"]) == sections
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda n, *a: None if n == "sbx" else real(n, *a))
+    with pytest.raises(ValueError, match=r"--algo sbx needs SBX.*\.\[jax\]"):
+        with_algo({}, "sbx", ["sac"])
+
+
+def test_train_refuses_an_unknown_algo(capsys):
+    from experiments import train
+
+    with pytest.raises(SystemExit):
+        train.main(["--agent", "sac", "--out", "x", "--algo", "tf"])
+    assert "invalid choice: 'tf'" in capsys.readouterr().err

@@ -170,7 +170,7 @@ def test_each_registered_agent_builds_its_env_and_model(name):
     env = make_training_env(name, "example3", scenario_overrides=SHORT)
     assert env.channel == kind.channel
     model = make_agent(name, env, seed=0, config=kind.config_class(learning_starts=7))
-    assert type(model) is kind.model_class and model.learning_starts == 7
+    assert type(model) is kind.model_class("sb3") and model.learning_starts == 7
     with pytest.raises(TypeError, match=kind.config_class.__name__):
         other = ResidualSACConfig() if kind.config_class is SACConfig else SACConfig()
         make_agent(name, env, seed=0, config=other)

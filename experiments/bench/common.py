@@ -15,7 +15,8 @@ REPO = Path(__file__).resolve().parent.parent.parent
 TARGETS = {"step_vs_pendulum": ("<=", 1.5), "substeps_per_s": (">=", 2e6),
            "reproduce_paper_s": ("<=", 20.0), "vs_solve_ivp": (">=", 100.0),
            "sac_env_fraction": ("<=", 0.1), "ray_speedup_2_workers": (">=", 1.7),
-           "ray_overhead_s": ("<=", 15.0), "suite_scripted_s": ("<=", 30.0)}
+           "ray_overhead_s": ("<=", 15.0), "suite_scripted_s": ("<=", 30.0),
+           "sac_sbx_speedup": (">=", 2.5)}
 NOISE_OFF = {"sigma_y": 0.0, "sigma_v": 0.0, "sigma_p1": 0.0, "sigma_p2": 0.0}
 
 
@@ -45,6 +46,10 @@ class Budget:
     ray_job_timesteps: int = 3000   # agent steps per run (1000 warm-up, 2000 with gradient steps)
     ray_overhead: bool = True       # time the quick benchmark on both backends (about 2 x 40 s)
     suite_conditions: int | None = None  # conditions of envelope-v0 timed (None: all 64)
+    sbx_timesteps: int = 2000       # timed training steps per backend and repeat (0: not measured)
+    sbx_repeats: int = 3
+    sbx_warm_steps: int = 200       # training steps after the first update, before the timing
+    sbx_multi_step: bool = True     # also time train_freq = gradient_steps = 10
 
 
 FULL = Budget()
@@ -52,7 +57,8 @@ TINY = Budget(step_repeats=1, step_n=50, step_n_10ms=10, substeps_plants=4, subs
               substeps_repeats=1, vector_steps=20, period_repeats=1, period_duration_s=0.1,
               ivp_duration_s=0.05, ivp_repeats=1, ivp_inner=1, sac_timesteps=250,
               sac_learning_starts=200, import_cold_cache=False, reproduce_runs=1,
-              reproduce_figures=False, ray_jobs=0, ray_overhead=False, suite_conditions=2)
+              reproduce_figures=False, ray_jobs=0, ray_overhead=False, suite_conditions=2,
+              sbx_timesteps=0)
 
 
 def median(xs: list[float]) -> float:

@@ -19,6 +19,7 @@ def sections() -> tuple[tuple[str, Callable[[Budget], dict[str, Any]]], ...]:
     from experiments.bench.first_use import bench_import
     from experiments.bench.reproduce import bench_reproduce
     from experiments.bench.sac import bench_sac
+    from experiments.bench.sbx import bench_sbx
     from experiments.bench.solve_ivp import bench_solve_ivp
     from experiments.bench.step import bench_step
     from experiments.bench.suite import bench_suite
@@ -27,7 +28,7 @@ def sections() -> tuple[tuple[str, Callable[[Budget], dict[str, Any]]], ...]:
     return (("step", bench_step), ("substeps", bench_substeps), ("period", bench_period),
             ("solve_ivp", bench_solve_ivp), ("sac", bench_sac), ("import", bench_import),
             ("reproduce_paper", bench_reproduce), ("distributed", bench_distributed),
-            ("suite", bench_suite))
+            ("suite", bench_suite), ("sbx", bench_sbx))
 
 
 def _verdict(name: str, value: float | None) -> str:
@@ -44,6 +45,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--out", required=True, type=Path, help="JSON file to write")
     ap.add_argument("--skip-reproduce", action="store_true",
                     help="do not time experiments.reproduce_paper (recorded as null)")
+    ap.add_argument("--only", nargs="+", metavar="SECTION", default=None,
+                    help="run only these figure families (of: step substeps period solve_ivp sac import "
+                         "reproduce_paper distributed suite sbx); the file then holds only their figures")
     ap.add_argument("--tiny", action="store_true",
                     help="every figure on a tiny budget (a smoke run of a few seconds; numbers are noise)")
     args = ap.parse_args(argv)
@@ -56,6 +60,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result: dict[str, Any] = {"machine": machine(), "targets": {k: list(v) for k, v in TARGETS.items()},
                               "budget": "tiny" if args.tiny else "full"}
     todo = [s for s in sections() if not (args.skip_reproduce and s[0] == "reproduce_paper")]
+    if args.only is not None:
+        names = [s[0] for s in todo]
+        unknown = sorted(set(args.only) - set(names))
+        if unknown:
+            ap.error(f"--only {unknown}: unknown section(s); accepted: {names}")
+        todo = [s for s in todo if s[0] in args.only]
+        result["only"] = list(args.only)
     if args.skip_reproduce:
         result["reproduce_paper_s"] = None
         result["reproduce_paper_note"] = "skipped (--skip-reproduce)"
@@ -72,9 +83,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     atomic_write_json(out, result)
     for name in TARGETS:
-        print(_verdict(name, result.get(name)))
-    print(f"  (vs_solve_ivp_tolerances_only = {result['vs_solve_ivp_tolerances_only']:.4g}: RK45 by "
-          f"tolerances alone, less accurate than ours; vs_solve_ivp_substep_1ms = "
-          f"{result['vs_solve_ivp_substep_1ms']:.4g})")
+        if args.only is None or name in result:
+            print(_verdict(name, result.get(name)))
+    if "vs_solve_ivp_tolerances_only" in result:
+        print(f"  (vs_solve_ivp_tolerances_only = {result['vs_solve_ivp_tolerances_only']:.4g}: RK45 by "
+              f"tolerances alone, less accurate than ours; vs_solve_ivp_substep_1ms = "
+              f"{result['vs_solve_ivp_substep_1ms']:.4g})")
     print(f"wrote {out} in {result['bench_wall_s']:.1f} s")
     return result
