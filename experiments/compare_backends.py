@@ -33,8 +33,10 @@ def _read(folder: Path) -> dict[str, Any]:
 
 
 def _algo(summary: dict[str, Any]) -> str:
-    algos = {hp.get("algo", "sb3") for hp in summary["meta"].get("hyperparameters", {}).values()}
-    return "/".join(sorted(algos)) or "sb3"
+    # per agent in today's summaries; older ones (a flat format-1 record) predate the backends: sb3
+    hps = summary["meta"].get("hyperparameters", {})
+    algos = {hp.get("algo", "sb3") for hp in hps.values() if isinstance(hp, dict)} or {"sb3"}
+    return "/".join(sorted(algos))
 
 
 def _std(entry: dict[str, Any], n: int) -> float | None:
@@ -92,8 +94,9 @@ def markdown(c: dict[str, Any], a_dir: str, b_dir: str) -> str:
     na, nb = c["a"]["algo"], c["b"]["algo"]
     lines = [f"# Learning benchmark: {na} ({a_dir}) against {nb} ({b_dir})", "",
              f"Budget: {c['budget']}. Means over training seeds, +- the 95 % t-interval; p: Welch's "
-             "t-test on the seed means (learned agents only; the scripted ones are deterministic "
-             "given the evaluation seeds, so both columns agree by construction).", "",
+             "t-test on the seed means. The scripted rows (C1, PID) run the same episodes on both "
+             "sides (their interval is over evaluation seeds): equal columns there show that the "
+             "environment and the evaluation are the same.", "",
              f"| scenario | agent | Az {na} (m) | Az {nb} (m) | {nb}/{na} | p | intervals overlap | "
              "violations |", "|---|---|---|---|---|---|---|---|"]
 
@@ -111,7 +114,9 @@ def markdown(c: dict[str, Any], a_dir: str, b_dir: str) -> str:
     ta, tb = c["a"]["train_s_total"], c["b"]["train_s_total"]
     lines += ["", f"Wall time of the whole benchmark: {wa:.0f} s ({na}) against {wb:.0f} s ({nb}), "
               f"{wa / wb:.2f} times; training time summed over runs: {ta:.0f} s against {tb:.0f} s, "
-              f"{ta / tb:.2f} times.", ""]
+              f"{ta / tb:.2f} times. These are the two runs' own records: compare them only where both "
+              "ran on the same machine at the same load (the speed ratio measured in one process is "
+              "`sac_sbx_speedup` of `python -m experiments.bench`).", ""]
     return "\n".join(lines)
 
 
