@@ -139,3 +139,22 @@ def test_one_call_sampling_draws_sbxs_own_actions_and_keys():
     assert all(np.array_equal(a, b) for a, b in zip(ours, sbxs, strict=True))
     assert np.array_equal(key_ours, np.array(policy.key))
     assert len({float(a[0, 0]) for a in ours}) == 3  # a new key each call
+
+
+def test_bench_sbx_section_runs_on_a_small_budget():
+    """The bench's sbx figures on a budget of seconds (a smoke run: the numbers are noise, but each
+    figure exists, is finite and comes from the mode it names)."""
+    import dataclasses
+
+    from experiments.bench.common import TINY
+    from experiments.bench.sbx import bench_sbx
+
+    assert bench_sbx(TINY)["sac_sbx_speedup"] is None  # the tiny budget leaves it out, with a note
+    # one update per step only (the ten-update mode is the same code with other settings)
+    budget = dataclasses.replace(TINY, sbx_timesteps=20, sbx_repeats=1, sbx_warm_steps=10,
+                                 sbx_multi_step=False)
+    r = bench_sbx(budget)
+    assert np.isfinite(r["sac_sbx_speedup"]) and r["sac_sbx_speedup"] > 0
+    assert r["sbx_jit_compile_s"] > 0 and r["sbx"]["train_freq"] == 1
+    assert r["sbx"]["steps_per_s"]["sbx"] == pytest.approx(20 / r["sbx"]["walls_s"]["sbx"][0])
+    assert "sbx_multi_step" not in r
