@@ -137,7 +137,8 @@ def trial_objective(trial: Any, spec: dict[str, Any]) -> float:
         trial.set_user_attr(f"az_per_seed@{done}", azs)
         if trial.should_prune():
             raise optuna.TrialPruned(f"Az {az:.3e} after {done} steps")
-    trial.set_user_attr("config", {k: v for k, v in overrides.items()})
+    # the backend too, so that --hyperparams FILE trains on the backend the trial was measured on
+    trial.set_user_attr("config", {**overrides, "algo": config.algo})
     return az
 
 

@@ -88,5 +88,5 @@ def test_family_objective_trains_on_draws_with_the_deployable_layout() -> None:
     az = trial_objective(trial, spec)
     assert math.isfinite(az) and az > 0.0
     config = trial.user_attrs["config"]
-    assert config["observation"] == "deployable"
+    assert config["observation"] == "deployable" and config["algo"] == "sb3"
     assert agent_config("sac-residual-ref", overrides=config).observation == "deployable"
