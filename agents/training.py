@@ -38,13 +38,14 @@ from typing import Any
 
 import gymnasium as gym
 from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 
 from agents.hyperparams import LATER_FIELDS, ResidualSACConfig, SACConfig, check_int
 from agents.residual import ResidualEnv
 from agents.sac import AGENT_KINDS, AgentKind, agent_kind, config_differences, make_agent, saved_backend
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
+from hydro_env.curriculum import WideningCurriculum
 from hydro_env.families import FAMILY_NAMES, get_family
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import SCENARIOS
@@ -145,24 +146,28 @@ class RunConfig:
     hyperparameters: SACConfig
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
     family: str | None = None
+    curriculum: dict[str, Any] | None = None
 
     @classmethod
     def of(cls, agent: str, scenario: str, timesteps: int, seed: int, env: ResidualEnv,
            config: SACConfig, scenario_overrides: dict[str, Any] | None = None,
-           family: str | None = None) -> RunConfig:
+           family: str | None = None, curriculum: WideningCurriculum | None = None) -> RunConfig:
         return cls(agent=agent, scenario=scenario, timesteps=int(timesteps), seed=int(seed),
                    channel=env.channel, agent_period_s=env.agent_period, authority_V=env.authority_V,
                    ref_amplitude_m=env.ref_amplitude,
                    observation_fields=tuple(env.base_env.observation_fields) + EXTRA_OBS_FIELDS,
                    observation_shape=tuple(env.observation_space.shape), hyperparameters=config,
-                   scenario_overrides=_jsonable(dict(scenario_overrides or {})), family=family)
+                   scenario_overrides=_jsonable(dict(scenario_overrides or {})), family=family,
+                   curriculum=None if curriculum is None else curriculum.to_dict())
 
     def _record(self) -> dict[str, Any]:
-        """The fields as recorded; the fields added later (``family``, the hyperparameters of
-        LATER_FIELDS) are left out at the value earlier runs had, so that their identity holds."""
+        """The fields as recorded; the fields added later (``family``, ``curriculum``, the
+        hyperparameters of LATER_FIELDS) are left out at the value earlier runs had, so that their
+        identity holds."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        if d["family"] is None:
-            del d["family"]
+        for later in ("family", "curriculum"):
+            if d[later] is None:
+                del d[later]
         d["hyperparameters"] = self.hyperparameters.to_dict(omit=LATER_FIELDS)
         return _jsonable(d)
 
@@ -179,14 +184,14 @@ class RunConfig:
     def differences(self, other: RunConfig) -> list[str]:
         a, b = self.to_dict(), other.to_dict()
         out = []
-        for key in a:
+        for key in [*a, *(k for k in b if k not in a)]:
             if key in ("identity", "timesteps", "format"):
                 continue
             if key == "hyperparameters":
                 out += [f"hyperparameters.{k} = {v!r} (the run's: {b[key].get(k)!r})"
                         for k, v in a[key].items() if b[key].get(k) != v]
-            elif a[key] != b.get(key):
-                out.append(f"{key} = {a[key]!r} (the run's: {b.get(key)!r})")
+            elif a.get(key) != b.get(key):
+                out.append(f"{key} = {a.get(key)!r} (the run's: {b.get(key)!r})")
         return out
 
     @classmethod
@@ -210,7 +215,9 @@ class RunConfig:
                       observation_fields=tuple(d["observation_fields"]),
                       observation_shape=tuple(int(n) for n in d["observation_shape"]),
                       hyperparameters=hp, scenario_overrides=dict(d.get("scenario_overrides") or {}),
-                      family=d.get("family"))
+                      family=d.get("family"),
+                      curriculum=(None if d.get("curriculum") is None
+                                  else WideningCurriculum.from_dict(d["curriculum"]).to_dict()))
         except KeyError as e:
             raise RunFileError(f"{source}: the entry {e.args[0]!r} is missing") from None
         except (TypeError, ValueError, AttributeError) as e:
@@ -416,6 +423,27 @@ class AtomicCheckpoint(BaseCallback):
                     old.unlink()
 
 
+class CurriculumCallback(BaseCallback):
+    """Keeps the training environment's family at ``curriculum``'s width for the current step (the
+    environment draws from it at its next reset)."""
+
+    def __init__(self, env: ResidualEnv, family: str, curriculum: WideningCurriculum) -> None:
+        super().__init__()
+        self.env = env
+        self.full = get_family(family)
+        self.curriculum = curriculum
+        self.width = curriculum.width_at(0)
+
+    def apply(self, step: int) -> None:
+        self.width = self.curriculum.width_at(step)
+        self.env.base_env.set_family(self.curriculum.family_at(self.full, step))
+
+    def _on_step(self) -> bool:
+        if self.curriculum.width_at(self.num_timesteps) != self.width:
+            self.apply(self.num_timesteps)
+        return True
+
+
 def _read_record(path: Path) -> dict[str, Any]:
     try:
         rec = json.loads(path.read_text(encoding="utf-8"))
@@ -495,13 +523,19 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
           resume: bool = False, checkpoint_every: int = 5_000, tensorboard: bool = False,
           progress_bar: bool = True, stop_at: int | None = None,
           scenario_overrides: dict[str, Any] | None = None, config: SACConfig | None = None,
-          overwrite: bool = False, family: str | None = None) -> SAC:
+          overwrite: bool = False, family: str | None = None,
+          curriculum: WideningCurriculum | None = None) -> SAC:
     """Train one agent into the run folder ``out`` (see the module docstring for the folder's
     rules); ``config`` defaults to the agent's defaults. With ``family`` (a name of
     hydro_env.families.FAMILY_NAMES) every episode draws a new scenario (domain randomisation) and
     ``scenario`` must be the family's base scenario or None. ``stop_at`` ends early (as an
-    interruption would), for resume tests."""
+    interruption would), for resume tests. ``curriculum`` (with ``family`` only) widens the family
+    from near its nominal scenario to the whole of it over training (hydro_env.curriculum)."""
     kind = agent_kind(agent)
+    if curriculum is not None and family is None:
+        raise ValueError("curriculum widens a family's ranges: it needs family = NAME")
+    if curriculum is not None and not isinstance(curriculum, WideningCurriculum):
+        raise TypeError(f"curriculum must be a WideningCurriculum, got {curriculum!r}")
     if family is not None:
         check_choice("family", family, FAMILY_NAMES)
         base_name = get_family(family).base_scenario.name
@@ -535,7 +569,8 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
                         f"got {type(cfg).__name__}")
     env = make_training_env(agent, scenario, cfg, scenario_overrides, family=family)
     cfg = resolve_config(cfg, env)
-    run = RunConfig.of(agent, scenario, timesteps, seed, env, cfg, scenario_overrides, family=family)
+    run = RunConfig.of(agent, scenario, timesteps, seed, env, cfg, scenario_overrides, family=family,
+                       curriculum=curriculum)
     if old is not None:
         diffs = run.differences(old)
         if diffs:
@@ -595,10 +630,14 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
     model.run_identity = identity  # saved with every checkpoint and the final model
     done = model.num_timesteps
     if target > done:
+        callbacks: list[BaseCallback] = [AtomicCheckpoint(ckpt_dir, checkpoint_every, identity, monitored,
+                                                          monitor_path)]
+        if curriculum is not None:  # the width of this step before learn's first reset
+            widen = CurriculumCallback(env, family, curriculum)
+            widen.apply(done)
+            callbacks.append(widen)
         model.learn(total_timesteps=target - done, reset_num_timesteps=found is None,
-                    callback=AtomicCheckpoint(ckpt_dir, checkpoint_every, identity, monitored,
-                                              monitor_path),
-                    progress_bar=progress_bar)
+                    callback=CallbackList(callbacks), progress_bar=progress_bar)
     if stop_at is None or stop_at >= timesteps:
         save_model_atomic(model, final)
     return model

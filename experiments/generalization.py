@@ -77,12 +77,14 @@ GOAL_WIN_RATE = 0.9
 @dataclass(frozen=True)
 class LearnedGroup:
     """Training runs of one agent: ``seeds`` training seeds 0..seeds-1, on ``base`` (None: the
-    benchmark's base; ignored by pure SAC)."""
+    benchmark's base; ignored by pure SAC), optionally with a widening ``curriculum`` over the
+    family (``{"start_width", "ramp_steps", "stages"}``, hydro_env.curriculum)."""
 
     name: str
     agent: str
     seeds: int
     base: str | None = None
+    curriculum: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         check_choice(f"learned group {self.name!r} agent", self.agent, AGENT_KINDS)
@@ -91,6 +93,10 @@ class LearnedGroup:
                              "[1, 100]")
         if self.base is not None:
             check_choice(f"learned group {self.name!r} base", self.base, BASES)
+        if self.curriculum is not None:
+            from hydro_env.curriculum import WideningCurriculum
+
+            object.__setattr__(self, "curriculum", WideningCurriculum.from_dict(self.curriculum).to_dict())
         if not self.name or "/" in self.name:
             raise ValueError(f"learned group name {self.name!r} must be non-empty without '/'")
 
@@ -198,7 +204,8 @@ class GeneralizationConfig:
         """What a resumed benchmark must match: everything but the description and the workers."""
         return {"family": self.family, "base": self.base, "timesteps": self.timesteps,
                 "checkpoint_every": self.checkpoint_every,
-                "learned": [{"name": g.name, "agent": g.agent, "seeds": g.seeds, "base": g.base}
+                "learned": [{"name": g.name, "agent": g.agent, "seeds": g.seeds, "base": g.base,
+                             **({} if g.curriculum is None else {"curriculum": g.curriculum})}
                             for g in self.learned],
                 "hyperparameters": {g.name: self.agent_hyperparameters(g) for g in self.learned},
                 "scripted": list(self.scripted), "suites": list(self.suites),
@@ -226,7 +233,7 @@ def make_jobs(cfg: GeneralizationConfig, out: Path) -> list[dict[str, Any]]:
         d = out / "runs" / g.slug / f"seed{seed}"
         jobs.append({"kind": "learned", "group": g.name, "agent": g.agent, "seed": seed, "dir": str(d),
                      "path": str(d / JOB_RESULT), "config": cfg.agent_hyperparameters(g),
-                     "family": cfg.family, "timesteps": cfg.timesteps,
+                     "family": cfg.family, "timesteps": cfg.timesteps, "curriculum": g.curriculum,
                      "checkpoint_every": cfg.checkpoint_every, **common})
     jobs += [{"kind": "ilc", "scenario": s, "base": cfg.base, "iterations": max(cfg.ilc_iterations),
               "overrides": cfg.fixed_overrides, "path": str(out / "ilc" / f"{s}.json")}
@@ -269,14 +276,16 @@ def _learned_job(job: dict[str, Any]) -> dict[str, Any]:
     from agents.evaluation import RunEvaluator
     from agents.training import train
     from experiments.evaluate import condition_result
+    from hydro_env.curriculum import WideningCurriculum
     from hydro_env.scenarios import make_scenario
 
     d = Path(job["dir"])
     config = AGENT_KINDS[job["agent"]].config_class.from_dict(job["config"])
+    curriculum = None if job.get("curriculum") is None else WideningCurriculum.from_dict(job["curriculum"])
     t0 = time.perf_counter()
     train(job["agent"], None, job["timesteps"], job["seed"], d, resume=(d / "config.json").exists(),
           checkpoint_every=job["checkpoint_every"], progress_bar=False, config=config,
-          family=job["family"])
+          family=job["family"], curriculum=curriculum)
     train_s = time.perf_counter() - t0
     shutil.rmtree(d / "checkpoints", ignore_errors=True)  # the replay buffer is not committed
     t0 = time.perf_counter()

@@ -4,7 +4,7 @@
         (--scenario NAME | --family NAME) \
         --timesteps N --seed S --out DIR [--resume | --overwrite] [--tensorboard] \
         [--checkpoint-every N] [--hyperparams FILE] [--set NAME=VALUE ...] \
-        [--scenario-set NAME=VALUE ...] [--algo sb3|sbx]
+        [--scenario-set NAME=VALUE ...] [--algo sb3|sbx] [--curriculum START_WIDTH:RAMP_STEPS[:STAGES]]
 
 Writes DIR/model.zip, DIR/config.json (the configuration, with the hyperparameters the model
 holds), DIR/monitor.csv, periodic checkpoints in DIR/checkpoints/ (model, replay buffer and a
@@ -16,7 +16,8 @@ FILE (JSON: {"AGENT": {"NAME": VALUE, ...}}), then each --set NAME=VALUE (VALUE 
 else as a string). --scenario-set NAME=VALUE overrides a scenario field (e.g. duration=1.0).
 --family NAME (hydro_env.families.FAMILY_NAMES, e.g. envelope-random) draws a new scenario at every
 episode (domain randomisation); pair it with --set observation=deployable, so that the agent sees no
-time or reference phase. --algo sbx trains on SBX (JAX; the extra [jax]) instead of SB3 (torch).
+time or reference phase; --curriculum widens the family over training (hydro_env.curriculum).
+--algo sbx trains on SBX (JAX; the extra [jax]) instead of SB3 (torch).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from agents.hyperparams import read_hyperparams_file
 from agents.sac import AGENT_KINDS, agent_config
 from agents.training import RunFileError, RunMismatchError, train
 from experiments.cli import OutPathError, add_algo_argument, check_out_dir, int_arg, seed_arg, with_algo
+from hydro_env.curriculum import WideningCurriculum
 from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS, make_scenario
 
@@ -45,6 +47,21 @@ def parse_set(items: list[str], option: str = "--set") -> dict[str, Any]:
         except json.JSONDecodeError:
             out[name] = text
     return out
+
+
+def parse_curriculum(text: str) -> WideningCurriculum:
+    """``START_WIDTH:RAMP_STEPS[:STAGES]``, e.g. ``0.2:50000`` or ``0.1:60000:6``."""
+    parts = text.split(":")
+    try:
+        if len(parts) not in (2, 3):
+            raise ValueError
+        kw: dict[str, Any] = {"start_width": float(parts[0]), "ramp_steps": int(parts[1])}
+        if len(parts) == 3:
+            kw["stages"] = int(parts[2])
+    except ValueError:
+        raise ValueError(f"--curriculum {text!r}: START_WIDTH:RAMP_STEPS[:STAGES] is wanted, e.g. "
+                         "0.2:50000") from None
+    return WideningCurriculum(**kw)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -69,6 +86,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="one scenario override (repeatable), e.g. duration=1.0")
     ap.add_argument("--no-progress", action="store_true")
     add_algo_argument(ap)
+    ap.add_argument("--curriculum", default=None, metavar="START_WIDTH:RAMP_STEPS[:STAGES]",
+                    help="with --family: widen the family from START_WIDTH (0-1) of every range to the "
+                         "whole family over RAMP_STEPS agent steps, in STAGES steps (default 8)")
     a = ap.parse_args(argv)
     try:
         out = check_out_dir(a.out, option="--out", create=False)
@@ -76,6 +96,9 @@ def main(argv: list[str] | None = None) -> None:
         sections = with_algo(sections, a.algo, [a.agent])
         config = agent_config(a.agent, sections, parse_set(a.set))
         overrides = parse_set(a.scenario_set, "--scenario-set")
+        curriculum = None if a.curriculum is None else parse_curriculum(a.curriculum)
+        if curriculum is not None and a.family is None:
+            raise ValueError("--curriculum widens a family: give --family NAME")
         scenario = a.scenario or (None if a.family else "example3")
         if overrides and scenario is not None:  # refuse a bad field now, not after the folder is touched
             make_scenario(scenario, **overrides)
@@ -85,7 +108,7 @@ def main(argv: list[str] | None = None) -> None:
         train(a.agent, scenario, a.timesteps, a.seed, out, resume=a.resume, overwrite=a.overwrite,
               checkpoint_every=a.checkpoint_every, tensorboard=a.tensorboard,
               progress_bar=not a.no_progress, config=config, scenario_overrides=overrides,
-              family=a.family)
+              family=a.family, curriculum=curriculum)
     except (FileExistsError, FileNotFoundError, RunFileError, RunMismatchError, ValueError, TypeError) as e:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
     print(f"saved {out}/model.zip")

@@ -206,6 +206,21 @@ class HydroServoEnv(gym.Env):
         if self.core.noisy:
             self.np_random.standard_normal(out=self._normals)  # = standard_normal(4), no copy
 
+    def set_family(self, family: ScenarioFamily | FamilyMixture) -> None:
+        """Draw from ``family`` from the next reset on (a curriculum's seam: ``hydro_env.curriculum``).
+        Only a family env takes one, and only a family of the same base scenario, so that the spaces
+        and the observation's scales stay those the env was built with."""
+        if self.family is None:
+            raise ValueError("set_family: this environment was built on one scenario, not a family; "
+                             "build it with family=... to change its family")
+        if not isinstance(family, ScenarioFamily | FamilyMixture):
+            raise TypeError(f"set_family takes a ScenarioFamily or FamilyMixture, got {family!r}")
+        if family.base_scenario.name != self.family.base_scenario.name:
+            raise ValueError(f"set_family: family {family.name!r} has base scenario "
+                             f"{family.base_scenario.name!r}, this environment's is "
+                             f"{self.family.base_scenario.name!r}")
+        self.family = family
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         options = dict(options or {})

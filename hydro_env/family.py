@@ -52,6 +52,16 @@ class Uniform:
     def extremes(self) -> tuple[Any, ...]:
         return (float(self.low), float(self.high))
 
+    def narrowed(self, width: float, center: float | None = None) -> Uniform:
+        """The range shrunk about ``center`` (default: the midpoint; clipped into the range) to
+        ``width`` of its extent on each side: 1 gives the range, 0 the point ``center``."""
+        w = check_width(width)
+        if w == 1.0:
+            return self
+        lo, hi = float(self.low), float(self.high)
+        c = 0.5 * (lo + hi) if center is None else min(max(float(center), lo), hi)
+        return Uniform(max(lo, c - w * (c - lo)), min(hi, c + w * (hi - c)))  # no rounding outside
+
 
 @dataclass(frozen=True)
 class LogUniform:
@@ -72,6 +82,16 @@ class LogUniform:
     def extremes(self) -> tuple[Any, ...]:
         return (float(self.low), float(self.high))
 
+    def narrowed(self, width: float, center: float | None = None) -> LogUniform:
+        """As :meth:`Uniform.narrowed`, in log: about the geometric midpoint by default."""
+        w = check_width(width)
+        if w == 1.0:
+            return self
+        lo, hi = math.log(self.low), math.log(self.high)
+        c = 0.5 * (lo + hi) if center is None or center <= 0 else min(max(math.log(center), lo), hi)
+        return LogUniform(max(float(self.low), math.exp(c - w * (c - lo))),
+                          min(float(self.high), math.exp(c + w * (hi - c))))
+
 
 @dataclass(frozen=True)
 class Choice:
@@ -90,6 +110,10 @@ class Choice:
     def extremes(self) -> tuple[Any, ...]:
         return self.options
 
+    def narrowed(self, width: float, center: Any = None) -> Choice:
+        """Unchanged: a choice among discrete options has no width (a curriculum narrows ranges)."""
+        return self
+
 
 Distribution = Uniform | LogUniform | Choice
 DISTRIBUTIONS = (Uniform, LogUniform, Choice)
@@ -101,6 +125,21 @@ def _sample(value: Any, rng: np.random.Generator) -> Any:
 
 def _extremes(value: Any) -> tuple[Any, ...]:
     return value.extremes() if isinstance(value, DISTRIBUTIONS) else (value,)
+
+
+def check_width(width: Any) -> float:
+    """``float(width)`` if it is a real number in [0, 1], else a ValueError naming it."""
+    if isinstance(width, bool) or not isinstance(width, int | float) or not 0.0 <= float(width) <= 1.0:
+        raise ValueError(f"width = {width!r} is outside the allowed range [0, 1] (1: the family as "
+                         "defined, 0: every range at its center)")
+    return float(width)
+
+
+def _narrowed(value: Any, width: float, center: Any = None) -> Any:
+    if isinstance(value, DISTRIBUTIONS):
+        numeric = isinstance(center, int | float) and not isinstance(center, bool)
+        return value.narrowed(width, center if numeric else None)
+    return value
 
 
 def _sine(amplitude: float = 0.01, omega: float = math.pi, phase: float = 0.0,
@@ -158,6 +197,10 @@ class ReferenceFamily:
                     raise ValueError(f"reference[{self.kind}].{k} = {x!r} (range end of {v!r}) is refused: "
                                      f"{err}") from None
 
+    def narrowed(self, width: float) -> ReferenceFamily:
+        """Every range shrunk to ``width`` about its midpoint (see :meth:`Uniform.narrowed`)."""
+        return ReferenceFamily(self.kind, tuple((k, _narrowed(v, width)) for k, v in self.params))
+
     def sample(self, rng: np.random.Generator) -> Reference:
         kw = {k: _sample(v, rng) for k, v in self.params}
         if "seed" in _builder_params(self.kind) and "seed" not in kw:
@@ -207,6 +250,20 @@ class ScenarioFamily:
                     raise ValueError(f"family {self.name!r}: {k} = {x!r} (range end of {v!r}) is refused "
                                      f"on scenario {self.base!r}: {err}") from None
 
+    def narrowed(self, width: float) -> ScenarioFamily:
+        """The family with every range shrunk to ``width`` (in [0, 1]) of its extent about the base
+        scenario's value of the field (the midpoint where the base's value is not a number; clipped
+        into the range), and every reference range about its midpoint; choices unchanged. Width 1
+        is this family, with the same name, so that a curriculum's draws name the family they
+        widen towards. Draws consume the generator in the same order at every width."""
+        w = check_width(width)
+        if w == 1.0:
+            return self
+        base = self.base_scenario
+        ov = tuple((k, _narrowed(v, w, base.override_value(k))) for k, v in self.overrides)
+        return ScenarioFamily(self.name, self.base, ov, tuple(r.narrowed(w) for r in self.references),
+                              self.description)
+
     def draw(self, rng: np.random.Generator) -> dict[str, Any]:
         """What one scenario of the family is: {"family", "base", "overrides", "reference"}."""
         drawn = {k: _sample(v, rng) for k, v in self.overrides}
@@ -242,6 +299,13 @@ class FamilyMixture:
     @property
     def base_scenario(self) -> Scenario:
         return self.members[0].base_scenario
+
+    def narrowed(self, width: float) -> FamilyMixture:
+        """Each member narrowed (:meth:`ScenarioFamily.narrowed`)."""
+        w = check_width(width)
+        if w == 1.0:
+            return self
+        return FamilyMixture(self.name, tuple(m.narrowed(w) for m in self.members), self.description)
 
     def draw(self, rng: np.random.Generator) -> dict[str, Any]:
         """One member's :meth:`ScenarioFamily.draw`, the member chosen first from ``rng``."""

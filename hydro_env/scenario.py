@@ -150,6 +150,20 @@ class Scenario:
                 changes[group] = dataclasses.replace(base, **sub)
         return dataclasses.replace(self, **changes)
 
+    def override_value(self, name: str) -> object:
+        """The value this scenario holds for the override field ``name`` (a name of
+        :meth:`accepted_overrides`): ``s.with_overrides(**{name: s.override_value(name)})`` is ``s``."""
+        check_keywords("scenario override", [name], self.accepted_overrides())
+        top = {f.name for f in dataclasses.fields(self)} - {"name"}
+        if name in top:
+            return getattr(self, name)
+        if name.startswith("mismatch_") and hasattr(self.mismatch, name[len("mismatch_"):]):
+            return getattr(self.mismatch, name[len("mismatch_"):])
+        for group in (self.plant, self.disturbance, self.noise):
+            if hasattr(group, name):
+                return getattr(group, name)
+        raise AssertionError(name)  # accepted_overrides lists only the names above
+
     @staticmethod
     def accepted_overrides() -> list[str]:
         names = {f.name for f in dataclasses.fields(Scenario)} - {"name"}
