@@ -607,37 +607,43 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
         if foreign:
             warnings.warn(f"resume: deleted {len(foreign)} checkpoint file(s) of another run or older "
                           f"than the one resumed, in {ckpt_dir}", stacklevel=2)
-    if found is not None:
-        step, model_path, buf_path = found
-        record = _read_record(ckpt_dir / f"checkpoint_{step}.json")
-        t_start = _rollback_monitor(monitor_path, record)
-        monitored = Monitor(env, str(monitor_path), override_existing=False)
-        monitored.t_start = t_start  # t keeps counting from the header's t_start
-        model = _load_model(kind, cfg.algo, model_path, env=monitored, tensorboard_log=tb)
-        _check_model_matches(model, run, model_path)
-        if model.num_timesteps != step:
-            raise RunFileError(f"{model_path} holds {model.num_timesteps} steps, its record {step}")
-        _load_buffer(model, buf_path)
-    else:
-        if resume and (ckpt_dir.exists() or monitor_path.exists()):
-            warnings.warn(f"resume: no checkpoint of this run in {ckpt_dir}: restarting at step 0",
-                          stacklevel=2)
-        monitored = Monitor(env, str(monitor_path), override_existing=True)
-        model = make_agent(agent, monitored, seed=seed, config=cfg, tensorboard_log=tb)
-        diffs = config_differences(model, cfg)
-        if diffs:  # a setting that did not reach the model (the bug of mutable module constants)
-            raise RuntimeError("the model does not hold its configuration: " + "; ".join(diffs))
-    model.run_identity = identity  # saved with every checkpoint and the final model
-    done = model.num_timesteps
-    if target > done:
-        callbacks: list[BaseCallback] = [AtomicCheckpoint(ckpt_dir, checkpoint_every, identity, monitored,
-                                                          monitor_path)]
-        if curriculum is not None:  # the width of this step before learn's first reset
-            widen = CurriculumCallback(env, family, curriculum)
-            widen.apply(done)
-            callbacks.append(widen)
-        model.learn(total_timesteps=target - done, reset_num_timesteps=found is None,
-                    callback=CallbackList(callbacks), progress_bar=progress_bar)
-    if stop_at is None or stop_at >= timesteps:
-        save_model_atomic(model, final)
+    monitored: Monitor | None = None
+    try:
+        if found is not None:
+            step, model_path, buf_path = found
+            record = _read_record(ckpt_dir / f"checkpoint_{step}.json")
+            t_start = _rollback_monitor(monitor_path, record)
+            monitored = Monitor(env, str(monitor_path), override_existing=False)
+            monitored.t_start = t_start  # t keeps counting from the header's t_start
+            model = _load_model(kind, cfg.algo, model_path, env=monitored, tensorboard_log=tb)
+            _check_model_matches(model, run, model_path)
+            if model.num_timesteps != step:
+                raise RunFileError(f"{model_path} holds {model.num_timesteps} steps, its record {step}")
+            _load_buffer(model, buf_path)
+        else:
+            if resume and (ckpt_dir.exists() or monitor_path.exists()):
+                warnings.warn(f"resume: no checkpoint of this run in {ckpt_dir}: restarting at step 0",
+                              stacklevel=2)
+            monitored = Monitor(env, str(monitor_path), override_existing=True)
+            model = make_agent(agent, monitored, seed=seed, config=cfg, tensorboard_log=tb)
+            diffs = config_differences(model, cfg)
+            if diffs:  # a setting that did not reach the model (the bug of mutable module constants)
+                raise RuntimeError("the model does not hold its configuration: " + "; ".join(diffs))
+        model.run_identity = identity  # saved with every checkpoint and the final model
+        done = model.num_timesteps
+        if target > done:
+            callbacks: list[BaseCallback] = [AtomicCheckpoint(ckpt_dir, checkpoint_every, identity, monitored,
+                                                              monitor_path)]
+            if curriculum is not None:  # the width of this step before learn's first reset
+                widen = CurriculumCallback(env, family, curriculum)
+                widen.apply(done)
+                callbacks.append(widen)
+            model.learn(total_timesteps=target - done, reset_num_timesteps=found is None,
+                        callback=CallbackList(callbacks), progress_bar=progress_bar)
+        if stop_at is None or stop_at >= timesteps:
+            save_model_atomic(model, final)
+    except BaseException:
+        if monitored is not None:  # a refused or interrupted run leaves no open log file behind
+            monitored.close()
+        raise
     return model

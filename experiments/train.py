@@ -105,12 +105,14 @@ def main(argv: list[str] | None = None) -> None:
     except (OutPathError, FileNotFoundError, ValueError, TypeError) as e:
         ap.error(str(e))
     try:
-        train(a.agent, scenario, a.timesteps, a.seed, out, resume=a.resume, overwrite=a.overwrite,
-              checkpoint_every=a.checkpoint_every, tensorboard=a.tensorboard,
-              progress_bar=not a.no_progress, config=config, scenario_overrides=overrides,
-              family=a.family, curriculum=curriculum)
+        model = train(a.agent, scenario, a.timesteps, a.seed, out, resume=a.resume, overwrite=a.overwrite,
+                      checkpoint_every=a.checkpoint_every, tensorboard=a.tensorboard,
+                      progress_bar=not a.no_progress, config=config, scenario_overrides=overrides,
+                      family=a.family, curriculum=curriculum)
     except (FileExistsError, FileNotFoundError, RunFileError, RunMismatchError, ValueError, TypeError) as e:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
+    if model.get_env() is not None:
+        model.get_env().close()  # the Monitor's log file, now rather than at garbage collection
     print(f"saved {out}/model.zip")
 
 
