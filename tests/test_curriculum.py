@@ -123,3 +123,21 @@ def test_the_callback_sets_the_width_of_the_step_before_the_next_reset():
         env.reset(seed=seed)
         y0.append(env.base_env.scenario.override_value("y0"))
     assert min(abs(v) for v in y0) > 0.0
+
+
+def test_generalisation_groups_carry_their_curriculum_to_the_training_job(tmp_path):
+    from pathlib import Path
+
+    from experiments.generalization import DEFAULT_CONFIG, GeneralizationConfig, LearnedGroup, make_jobs
+
+    cfg = GeneralizationConfig.read(Path(DEFAULT_CONFIG).with_name("generalization-curriculum.json"))
+    (group,) = cfg.learned
+    assert group.curriculum == {"start_width": 0.2, "ramp_steps": 60000, "stages": 6}
+    jobs = [j for j in make_jobs(cfg, tmp_path) if j["kind"] == "learned"]
+    assert len(jobs) == 5 and all(j["curriculum"] == group.curriculum for j in jobs)
+    assert cfg.spec()["learned"][0]["curriculum"] == group.curriculum
+    # a group without one keeps the spec of the committed benchmarks (no "curriculum" entry)
+    plain = GeneralizationConfig.read(DEFAULT_CONFIG)
+    assert all("curriculum" not in g for g in plain.spec()["learned"])
+    with pytest.raises(ValueError, match=r"width = 2 is outside the allowed range \[0, 1\]"):
+        LearnedGroup("x", "sac-residual-ref", 1, curriculum={"start_width": 2, "ramp_steps": 10})
