@@ -125,7 +125,8 @@ def test_family_run_records_family_layout_and_base(family_run: Path) -> None:
 
 
 def test_runs_of_earlier_versions_keep_their_identity() -> None:
-    """Fields added since (family, observation, base_controller) leave earlier runs' hashes alone:
+    """Fields added since (family, curriculum, observation, base_controller, algo) leave earlier runs'
+    hashes alone:
     at their defaults the identity is the hash of the record as earlier versions wrote it."""
     import dataclasses
     import hashlib
@@ -138,7 +139,7 @@ def test_runs_of_earlier_versions_keep_their_identity() -> None:
     hp = resolve_config(agent_config("sac-residual"), env)
     cfg = RunConfig.of("sac-residual", "example3", 1000, 3, env, hp)
     old = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)
-           if f.name not in ("timesteps", "family")}
+           if f.name not in ("timesteps", "family", "curriculum")}
     old["hyperparameters"] = {k: v for k, v in hp.to_dict().items() if k not in LATER_FIELDS}
     old["observation_fields"] = list(old["observation_fields"])
     old["observation_shape"] = list(old["observation_shape"])
@@ -149,6 +150,13 @@ def test_runs_of_earlier_versions_keep_their_identity() -> None:
         != cfg.identity()
     assert RunConfig.of("sac-residual", "example3", 1000, 3, env,
                         hp.replace(base_controller="C1-AW")).identity() != cfg.identity()
+    assert RunConfig.of("sac-residual", "example3", 1000, 3, env, hp.replace(algo="sbx")).identity() \
+        != cfg.identity()
+    from hydro_env.curriculum import WideningCurriculum
+
+    assert RunConfig.of("sac-residual", "example3", 1000, 3, env, hp, family="envelope-random",
+                        curriculum=WideningCurriculum()).identity() != RunConfig.of(
+        "sac-residual", "example3", 1000, 3, env, hp, family="envelope-random").identity()
     # committed runs of the format before identities still load
     root = Path(__file__).resolve().parents[1] / "results" / "benchmark" / "runs"
     for p in sorted(root.glob("*/*/seed0/config.json")):
