@@ -32,11 +32,12 @@ class WideningCurriculum:
     stages: int = 8
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start_width", check_width(self.start_width))
+        object.__setattr__(self, "start_width", check_width(self.start_width, "start_width"))
         for name, low, high in (("ramp_steps", 1, 10**9), ("stages", 1, 1000)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= high:
-                raise ValueError(f"curriculum {name} = {v!r} is outside the allowed range [{low}, {high}]")
+                raise ValueError(f"{name} = {v!r} is outside the allowed range [{low}, {high}] "
+                                 "(an integer)")
 
     def width_at(self, step: int) -> float:
         """The family's width at agent step ``step`` (>= 0)."""

@@ -127,10 +127,10 @@ def _extremes(value: Any) -> tuple[Any, ...]:
     return value.extremes() if isinstance(value, DISTRIBUTIONS) else (value,)
 
 
-def check_width(width: Any) -> float:
-    """``float(width)`` if it is a real number in [0, 1], else a ValueError naming it."""
+def check_width(width: Any, name: str = "width") -> float:
+    """``float(width)`` if it is a real number in [0, 1], else a ValueError naming it as ``name``."""
     if isinstance(width, bool) or not isinstance(width, int | float) or not 0.0 <= float(width) <= 1.0:
-        raise ValueError(f"width = {width!r} is outside the allowed range [0, 1] (1: the family as "
+        raise ValueError(f"{name} = {width!r} is outside the allowed range [0, 1] (1: the family as "
                          "defined, 0: every range at its center)")
     return float(width)
 
