@@ -92,10 +92,12 @@ class ResidualSAC(ResidualDepartures, SAC):
 def saved_backend(path: str | Path) -> str:
     """The backend ("sb3" or "sbx") of a model file saved by ``model.save``: SB3 stores the torch
     policy's weights as ``policy.pth``, SBX pickles its JAX policy into ``data`` and has none.
-    Raises ValueError for a file that is not a saved model."""
+    Raises FileNotFoundError for a missing file, ValueError for one that is not a saved model."""
     try:
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
+    except FileNotFoundError:
+        raise
     except (zipfile.BadZipFile, OSError) as e:
         raise ValueError(f"{path}: not a saved model ({type(e).__name__}: {e})") from None
     if "data" not in names:

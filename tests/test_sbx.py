@@ -158,3 +158,11 @@ def test_bench_sbx_section_runs_on_a_small_budget():
     assert r["sbx_jit_compile_s"] > 0 and r["sbx"]["train_freq"] == 1
     assert r["sbx"]["steps_per_s"]["sbx"] == pytest.approx(20 / r["sbx"]["walls_s"]["sbx"][0])
     assert "sbx_multi_step" not in r
+
+
+def test_saved_backend_tells_a_missing_file_from_a_damaged_one(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        saved_backend(tmp_path / "none.zip")
+    (tmp_path / "bad.zip").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a saved model"):
+        saved_backend(tmp_path / "bad.zip")
