@@ -95,8 +95,8 @@ class SACConfig:
     # the observation layout (hydro_env.observation.OBSERVATION_LAYOUTS): "deployable" drops the time
     # and the reference phase, for agents that must generalise beyond one trajectory
     observation: str = "full"
-    # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, about 3 times the training steps/s
-    # on CPU; docs/training.md)
+    # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, 2.5-3.4 times the training steps/s
+    # on CPU; docs/backends.md)
     algo: str = "sb3"
 
     def __post_init__(self) -> None:

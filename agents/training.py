@@ -312,8 +312,6 @@ def _load_model(kind: AgentKind, algo: str, path: Path, **kwargs: Any) -> SAC:
     cls = kind.model_class(algo)
     try:
         return cls.load(path, **kwargs)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path} is missing") from None
     except (ValueError, KeyError) as e:
         if "observation" in str(e) or "space" in str(e):
             raise  # an environment mismatch, not a damaged file

@@ -97,8 +97,6 @@ def main(argv: list[str] | None = None) -> None:
         config = agent_config(a.agent, sections, parse_set(a.set))
         overrides = parse_set(a.scenario_set, "--scenario-set")
         curriculum = None if a.curriculum is None else parse_curriculum(a.curriculum)
-        if curriculum is not None and a.family is None:
-            raise ValueError("--curriculum widens a family: give --family NAME")
         scenario = a.scenario or (None if a.family else "example3")
         if overrides and scenario is not None:  # refuse a bad field now, not after the folder is touched
             make_scenario(scenario, **overrides)

@@ -127,15 +127,8 @@ class Scenario:
         """
         if not kw:
             return self
-        top = {f.name for f in dataclasses.fields(self)} - {"name"}
-        groups = {
-            "plant": {f.name: f.name for f in dataclasses.fields(PlantParams)},
-            "mismatch": {f"mismatch_{f.name}": f.name for f in dataclasses.fields(Mismatch)},
-            "disturbance": {f.name: f.name for f in dataclasses.fields(Disturbance)},
-            "noise": {f.name: f.name for f in dataclasses.fields(SensorNoise)},
-        }
-        accepted = set(top).union(*[set(g) for g in groups.values()])
-        check_keywords("scenario", kw, accepted)
+        top, groups = _override_names()
+        check_keywords("scenario", kw, set(top).union(*groups.values()))
         changes: dict[str, object] = {k: v for k, v in kw.items() if k in top}
         if "duration" in kw and "steady_window" not in kw:
             # A shorter episode keeps the steady window's start where it fits, else starts it at 0.
@@ -154,24 +147,31 @@ class Scenario:
         """The value this scenario holds for the override field ``name`` (a name of
         :meth:`accepted_overrides`): ``s.with_overrides(**{name: s.override_value(name)})`` is ``s``."""
         check_keywords("scenario override", [name], self.accepted_overrides())
-        top = {f.name for f in dataclasses.fields(self)} - {"name"}
+        top, groups = _override_names()
         if name in top:
             return getattr(self, name)
-        if name.startswith("mismatch_") and hasattr(self.mismatch, name[len("mismatch_"):]):
-            return getattr(self.mismatch, name[len("mismatch_"):])
-        for group in (self.plant, self.disturbance, self.noise):
-            if hasattr(group, name):
-                return getattr(group, name)
+        for group, names in groups.items():  # the order with_overrides applies them in
+            if name in names:
+                return getattr(getattr(self, group), names[name])
         raise AssertionError(name)  # accepted_overrides lists only the names above
 
     @staticmethod
     def accepted_overrides() -> list[str]:
-        names = {f.name for f in dataclasses.fields(Scenario)} - {"name"}
-        names |= {f.name for f in dataclasses.fields(PlantParams)}
-        names |= {f"mismatch_{f.name}" for f in dataclasses.fields(Mismatch)}
-        names |= {f.name for f in dataclasses.fields(Disturbance)}
-        names |= {f.name for f in dataclasses.fields(SensorNoise)}
-        return sorted(names)
+        top, groups = _override_names()
+        return sorted(set(top).union(*groups.values()))
+
+
+def _override_names() -> tuple[set[str], dict[str, dict[str, str]]]:
+    """The override keywords of a Scenario: its own fields (less ``name``), and per nested settings
+    group (plant, mismatch, disturbance, noise) each keyword with the group field it sets."""
+    top = {f.name for f in dataclasses.fields(Scenario)} - {"name"}
+    groups = {
+        "plant": {f.name: f.name for f in dataclasses.fields(PlantParams)},
+        "mismatch": {f"mismatch_{f.name}": f.name for f in dataclasses.fields(Mismatch)},
+        "disturbance": {f.name: f.name for f in dataclasses.fields(Disturbance)},
+        "noise": {f.name: f.name for f in dataclasses.fields(SensorNoise)},
+    }
+    return top, groups
 
 
 def sine_bounds(f1: tuple[float, float, float], f2: tuple[float, float, float],
