@@ -8,7 +8,14 @@ still made once.
 Under xdist with a cold numba cache (a fresh clone, or sources just edited), every worker would
 compile the same kernels at the same time, and so would the processes the experiments spawn; so the
 controller compiles the common kernels once, in one process, while the workers collect the tests, and
-the workers wait for it before their first test. A serial run compiles lazily, as before."""
+the workers wait for it before their first test. A serial run compiles lazily, as before.
+
+JAX (the SBX backend's tests) compiles each new model's jitted functions again, since a model's
+networks are part of the functions' cache key; XLA's persistent compilation cache (set below, before
+anything imports JAX) turns each repeat into a lookup: the SBX tests take 34 s instead of 75 s on a
+cold cache. The cache is keyed by the compiled program, JAX's version and the machine, and lives in
+``.pytest_cache/jax`` (git-ignored); an environment that already sets ``JAX_COMPILATION_CACHE_DIR``
+keeps its own."""
 
 import os
 import shutil
@@ -26,7 +33,12 @@ if os.environ.get("CI", "").lower() == "true":
     settings.load_profile("ci")
 
 ROOT = Path(__file__).resolve().parent.parent
-SHARED_RUNS = ("reproduction", "quick_benchmark")  # the session fixtures below
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:  # inherited by the workers and their subprocesses
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(ROOT / ".pytest_cache" / "jax")
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # SBX's functions take 0.1-3 s each
+# the shared runs (session fixtures below, module fixtures of test_generalization) and about how many
+# seconds each takes to make on an idle 2-core machine (for the order of the work, below)
+SHARED_RUNS = {"reproduction": 14.0, "quick_benchmark": 25.0, "tiny_benchmark": 12.0, "family_run": 1.0}
 WARMUP = "HYDROSERVO_TEST_WARMUP"  # the warm-up's "done" file, for the xdist workers
 WARMUP_SCRIPT = """
 import sys
@@ -84,13 +96,28 @@ def _numba_warmup():
             time.sleep(0.2)
 
 
+def _group(item) -> str:
+    mark = item.get_closest_marker("xdist_group")
+    return (mark.args[0] if mark.args else mark.kwargs["name"]) if mark else item.nodeid
+
+
 def pytest_collection_modifyitems(config, items):
     """Each test that reads a shared run joins that run's xdist group (one worker per group under
-    ``--dist loadgroup``; without xdist the marker does nothing)."""
+    ``--dist loadgroup``; without xdist the marker does nothing). Then the work units (a group, or a
+    single test) are ordered by their estimated cost, the costliest first (the ``costly`` marks and
+    the shared runs' costs; the rest keep their order): xdist hands units out in this order, and a
+    30 s unit left for last would leave the other worker idle."""
     for item in items:
         for name in SHARED_RUNS:
             if name in getattr(item, "fixturenames", ()):
                 item.add_marker(pytest.mark.xdist_group(name))
+    cost: dict[str, float] = dict.fromkeys(SHARED_RUNS, 0.0)
+    for item in items:
+        mark = item.get_closest_marker("costly")
+        cost[_group(item)] = cost.get(_group(item), 0.0) + (float(mark.args[0]) if mark else 0.0)
+    for name, seconds in SHARED_RUNS.items():
+        cost[name] += seconds
+    items.sort(key=lambda item: -cost[_group(item)])  # stable: equal costs keep their order
 
 
 @pytest.fixture(scope="session")

@@ -118,10 +118,12 @@ def test_unreachable_ray_address_is_refused_within_seconds() -> None:
     assert time.perf_counter() - t0 < 30
 
 
+@pytest.mark.costly(15)
 def test_ray_and_process_give_identical_figures() -> None:
     pytest.importorskip("ray")
     jobs = [{"seed": s} for s in (0, 1)]
-    on_pool = run_jobs(evaluate_c1, jobs, Backend("process", 2))
-    on_ray = run_jobs(evaluate_c1, jobs, Backend("ray", 2), warm=None)
+    # one worker each: the comparison is of the figures, and each worker process costs an import
+    on_pool = run_jobs(evaluate_c1, jobs, Backend("process", 1))
+    on_ray = run_jobs(evaluate_c1, jobs, Backend("ray", 1), warm=None)
     assert on_pool == on_ray
     assert on_pool[0]["Az"] != on_pool[1]["Az"]   # the seeds differ, so the comparison means something

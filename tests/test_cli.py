@@ -123,6 +123,7 @@ def test_probe_residual_checks_its_seed_and_scenarios(monkeypatch, capsys):
         assert msg in capsys.readouterr().err
 
 
+@pytest.mark.costly(4)
 def test_long_run_writes_its_result(tmp_path):
     out = tmp_path / "sub" / "lr.json"
     r = long_run.main(["--steps", "20", "--scenario", "example3", "--out", str(out)])

@@ -50,6 +50,7 @@ def _check_run_records_what_it_holds(run_dir: Path) -> dict:
     return hp
 
 
+@pytest.mark.costly(5)
 def test_a_quick_benchmark_run_records_what_its_models_hold(quick_benchmark):
     """The bug of issue 14: --quick set the actor delay to 100 after the model class had bound 2000."""
     _, tmp_path = quick_benchmark

@@ -85,6 +85,7 @@ def test_env_draws_from_the_family_it_is_given_and_refuses_another_base():
         gym.make("HydroServo-v0").unwrapped.set_family(get_family("example3-random"))
 
 
+@pytest.mark.costly(3)
 def test_a_curriculum_run_widens_its_training_draws_and_records_the_curriculum(tmp_path):
     from agents.sac import agent_config
     from agents.training import RunConfig, train
@@ -99,6 +100,7 @@ def test_a_curriculum_run_widens_its_training_draws_and_records_the_curriculum(t
     assert rec["curriculum"] == {"start_width": 0.0, "ramp_steps": 300, "stages": 1}
     assert RunConfig.read(tmp_path / "run" / "config.json").curriculum == rec["curriculum"]
     assert model.get_env().envs[0].unwrapped.family is get_family("envelope-random")  # widened at 300
+    model.get_env().close()  # train() hands back the model with its Monitor log open
     with pytest.raises(ValueError, match="needs family"):
         train("sac", "example3", 10, 0, tmp_path / "x", curriculum=cur)
 

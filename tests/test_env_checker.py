@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import warnings
 
 import gymnasium as gym
@@ -16,6 +17,7 @@ from hydro_env.scenarios import SCENARIOS
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_gymnasium_checker(name):
     env = gym.make("HydroServo-v0", scenario=name)
+    gc.collect()  # an earlier test's leaked file would otherwise warn in here, when collected
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gym_check_env(env.unwrapped)
@@ -25,6 +27,7 @@ def test_gymnasium_checker(name):
 @pytest.mark.parametrize("name", ["example1", "example3", "mismatch_valve"])
 def test_sb3_checker(name):
     env = gym.make("HydroServo-v0", scenario=name)
+    gc.collect()  # an earlier test's leaked file would otherwise warn in here, when collected
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sb3_check_env(env, warn=True)

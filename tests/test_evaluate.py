@@ -49,6 +49,7 @@ def test_failed_definition():
     assert 0.9 * a < peak <= a  # the soft start has ended by the window's start
 
 
+@pytest.mark.costly(3)
 def test_cli_writes_the_issue_shape(tmp_path, monkeypatch):
     scs = [s.with_overrides(**SHORT) for s in suites.load("envelope-v0")[:2]]
     data = suites.load_data("envelope-v0")

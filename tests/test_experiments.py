@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from experiments import benchmark
 
 
@@ -35,6 +37,7 @@ def test_paper_claims_hold(reproduction):
     assert not any(r["violated"] for r in runs)
 
 
+@pytest.mark.costly(8)
 def test_benchmark_quick_smoke(quick_benchmark):
     s, tmp_path = quick_benchmark
     saved = json.loads((tmp_path / "summary.json").read_text())

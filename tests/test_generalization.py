@@ -188,7 +188,7 @@ TINY = {"family": "envelope-random", "base": "C1-AW", "timesteps": 150, "checkpo
         "fixed_trajectory": {"scenarios": ["example3"], "eval_seeds": 1,
                              "scenario_overrides": {"duration": 1.5, "steady_window": [0.5, 1.5]},
                              "ilc_iterations": [1]},
-        "workers": 2}
+        "workers": 1}
 
 
 @pytest.fixture(scope="module")
@@ -223,6 +223,7 @@ def test_tiny_benchmark_writes_the_summary_schema(tiny_benchmark: tuple[Path, Pa
     assert not (out / "runs/SAC-residual-ref/seed0/checkpoints").exists()
 
 
+@pytest.mark.costly(6)
 def test_tiny_benchmark_resumes_only_missing_jobs(tiny_benchmark: tuple[Path, Path, dict],
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     from agents.evaluation import evaluate_run

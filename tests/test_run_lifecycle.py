@@ -183,6 +183,7 @@ def test_train_cli_refuses_an_out_that_is_a_file(tmp_path, capsys):
     assert "existing file" in capsys.readouterr().err
 
 
+@pytest.mark.costly(12)
 def test_kill_and_resume_in_a_folder_with_an_older_runs_checkpoints(tmp_path, capsys):
     """Defect 1 of issue 15, with a real process killed: an older run (seed 0) finished in the
     folder; a seed-1 run there must refuse without --overwrite; with it, it is SIGKILLed after its

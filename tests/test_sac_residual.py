@@ -4,6 +4,7 @@ replay buffer, row by row."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from agents.sac import agent_config, make_agent
@@ -46,6 +47,7 @@ def _rows(model, n):
     return [np.array(x[:n]) for x in (b.observations, b.actions, b.rewards, b.next_observations, b.dones)]
 
 
+@pytest.mark.costly(4)
 def test_resumed_buffer_holds_the_interrupted_runs_transitions(tmp_path):
     """Resume after 150 of 300 steps: rows 0-149 are the uninterrupted run's, bit for bit; rows
     150-299 are new transitions chained to them (next obs = the following obs within an episode)."""

@@ -58,6 +58,7 @@ def test_untrained_sbx_agent_reproduces_c1_exactly(agent):
     assert samples.std() > 0.05
 
 
+@pytest.mark.costly(3)
 def test_sbx_warmup_is_gaussian_around_c1_then_the_actor_waits():
     cfg = agent_config("sac-residual", overrides=FAST)
     env = make_training_env("sac-residual", "example3", cfg, scenario_overrides=SHORT)
@@ -75,6 +76,7 @@ def test_sbx_warmup_is_gaussian_around_c1_then_the_actor_waits():
     assert not _same(actor0, _leaves(model.policy.actor_state.params))
 
 
+@pytest.mark.costly(8)
 def test_sbx_run_records_its_backend_resumes_with_its_buffer_and_is_refused_by_torch(tmp_path):
     cfg = agent_config("sac-residual-ref", overrides={**FAST, "learning_starts": 100, "actor_delay": 0})
     kw = {"checkpoint_every": 150, "progress_bar": False, "scenario_overrides": SHORT, "config": cfg}
@@ -111,6 +113,7 @@ def test_sbx_run_records_its_backend_resumes_with_its_buffer_and_is_refused_by_t
         torch_run / "config.json").identity()
 
 
+@pytest.mark.costly(3)
 def test_pure_sac_on_sbx_holds_its_configuration(tmp_path):
     from agents.sac import config_differences, model_backend
 
@@ -141,6 +144,7 @@ def test_one_call_sampling_draws_sbxs_own_actions_and_keys():
     assert len({float(a[0, 0]) for a in ours}) == 3  # a new key each call
 
 
+@pytest.mark.costly(5)
 def test_bench_sbx_section_runs_on_a_small_budget():
     """The bench's sbx figures on a budget of seconds (a smoke run: the numbers are noise, but each
     figure exists, is finite and comes from the mode it names)."""

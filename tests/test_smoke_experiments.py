@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from experiments import long_run
 from experiments.bench import driver as bench
 
 
+@pytest.mark.costly(4)
 def test_bench_tiny_budget_writes_every_figure(tmp_path):
     out = tmp_path / "bench.json"
     res = bench.main(["--tiny", "--skip-reproduce", "--out", str(out)])
@@ -19,6 +22,7 @@ def test_bench_tiny_budget_writes_every_figure(tmp_path):
         assert saved[key] > 0.0, key
 
 
+@pytest.mark.costly(4)
 def test_long_run_few_thousand_steps(tmp_path):
     out = tmp_path / "long.json"
     res = long_run.main(["--steps", "4000", "--seed", "3", "--out", str(out)])

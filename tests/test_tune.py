@@ -45,6 +45,7 @@ def test_every_suggestion_is_a_valid_configuration(agent: str) -> None:
     assert ("reference_filter_hz" in overrides) == (agent != "sac")
 
 
+@pytest.mark.costly(6)
 def test_tiny_study_writes_a_file_training_accepts(tmp_path: Path) -> None:
     from agents.hyperparams import read_hyperparams_file
 
