@@ -155,12 +155,17 @@ def test_bench_sbx_section_runs_on_a_small_budget():
 
     assert bench_sbx(TINY)["sac_sbx_speedup"] is None  # the tiny budget leaves it out, with a note
     # one update per step only (the ten-update mode is the same code with other settings)
-    budget = dataclasses.replace(TINY, sbx_timesteps=20, sbx_repeats=1, sbx_warm_steps=10,
+    budget = dataclasses.replace(TINY, sbx_timesteps=20, sbx_repeats=3, sbx_warm_steps=10,
                                  sbx_multi_step=False)
     r = bench_sbx(budget)
     assert np.isfinite(r["sac_sbx_speedup"]) and r["sac_sbx_speedup"] > 0
     assert r["sbx_jit_compile_s"] > 0 and r["sbx"]["train_freq"] == 1
-    assert r["sbx"]["steps_per_s"]["sbx"] == pytest.approx(20 / r["sbx"]["walls_s"]["sbx"][0])
+    walls = r["sbx"]["walls_s"]
+    assert len(walls["sbx"]) == len(walls["sb3"]) == 3
+    # the figure is the median of the paired repeats' ratios, not a ratio of medians
+    ratios = sorted(b / x for b, x in zip(walls["sb3"], walls["sbx"], strict=True))
+    assert r["sac_sbx_speedup"] == ratios[1] and r["sbx"]["pair_ratio_range"] == [ratios[0], ratios[2]]
+    assert r["sbx"]["steps_per_s"]["sbx"] == pytest.approx(20 / sorted(walls["sbx"])[1])
     assert "sbx_multi_step" not in r
 
 

@@ -46,8 +46,8 @@ class Budget:
     ray_job_timesteps: int = 3000   # agent steps per run (1000 warm-up, 2000 with gradient steps)
     ray_overhead: bool = True       # time the quick benchmark on both backends (about 2 x 40 s)
     suite_conditions: int | None = None  # conditions of envelope-v0 timed (None: all 64)
-    sbx_timesteps: int = 2000       # timed training steps per backend and repeat (0: not measured)
-    sbx_repeats: int = 3
+    sbx_timesteps: int = 1000       # timed training steps per backend and repeat (0: not measured)
+    sbx_repeats: int = 9            # paired repeats (sbx and sb3 back to back); the median ratio
     sbx_warm_steps: int = 200       # training steps after the first update, before the timing
     sbx_multi_step: bool = True     # also time train_freq = gradient_steps = 10
 

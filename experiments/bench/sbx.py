@@ -3,9 +3,12 @@ Stable-Baselines3 (torch), at the benchmark's hyperparameters (the agent's defau
 batch 256, one gradient step per 10 ms agent step), one thread each, after the warm-up.
 
 - Each backend first fills the buffer for ``learning_starts`` steps and takes ``sbx_warm_steps``
-  training steps (JAX compiles its jitted update and action functions there); the figure then
-  times ``sbx_timesteps`` training steps per repeat, the backends alternating, and takes each
-  one's median.
+  training steps (JAX compiles its jitted update and action functions there). Each of
+  ``sbx_repeats`` repeats then times ``sbx_timesteps`` training steps on both backends back to back
+  (which one goes first alternates), and the figure is the median of the repeats' ratios: a ratio
+  of two runs seconds apart cancels the machine's slower and faster minutes, which moved a ratio of
+  the two backends' medians over 3 repeats between 2.48 and 3.40 for the same code. The ratios'
+  range and the per-backend medians are reported beside it.
 - ``sbx_jit_compile_s``: the wall time of SBX's first training step (compiling the update and the
   action sampling) minus the median time of one step after it.
 - ``sbx_multi_step``: the same with ``train_freq = gradient_steps = 10`` (ten updates every ten
@@ -57,13 +60,16 @@ def _throughputs(budget: Budget, multi: bool) -> dict[str, Any]:
         first[algo] = _learn_s(m, m.train_freq.frequency)  # the first update: JAX compiles here
         _learn_s(m, budget.sbx_warm_steps)
     walls: dict[str, list[float]] = {"sb3": [], "sbx": []}
-    for _ in range(budget.sbx_repeats):
-        for algo, m in models.items():
-            walls[algo].append(_learn_s(m, budget.sbx_timesteps))
+    for k in range(budget.sbx_repeats):
+        for algo in ("sbx", "sb3") if k % 2 == 0 else ("sb3", "sbx"):
+            walls[algo].append(_learn_s(models[algo], budget.sbx_timesteps))
+    ratios = [b / x for b, x in zip(walls["sb3"], walls["sbx"], strict=True)]
     rate = {a: budget.sbx_timesteps / median(w) for a, w in walls.items()}
     step_s = {a: median(w) / budget.sbx_timesteps for a, w in walls.items()}
     freq = models["sbx"].train_freq.frequency
-    return {"steps_per_s": rate, "speedup": rate["sbx"] / rate["sb3"],
+    return {"steps_per_s": rate, "speedup": median(ratios), "pair_ratios": ratios,
+            "pair_ratio_range": [min(ratios), max(ratios)],
+            "ratio_of_medians": rate["sbx"] / rate["sb3"],
             "first_update_s": first, "compile_s": first["sbx"] - freq * step_s["sbx"],
             "walls_s": walls, "train_freq": freq, "gradient_steps": models["sbx"].gradient_steps}
 
