@@ -13,9 +13,10 @@ the workers wait for it before their first test. A serial run compiles lazily, a
 JAX (the SBX backend's tests) compiles each new model's jitted functions again, since a model's
 networks are part of the functions' cache key; XLA's persistent compilation cache (set below, before
 anything imports JAX) turns each repeat into a lookup: the SBX tests take 34 s instead of 75 s on a
-cold cache. The cache is keyed by the compiled program, JAX's version and the machine, and lives in
-``.pytest_cache/jax`` (git-ignored); an environment that already sets ``JAX_COMPILATION_CACHE_DIR``
-keeps its own."""
+cold cache. The cache is keyed by the compiled program, JAX's version and the machine, and lives
+beside the numba cache (``hydro_env.jit``), in ``~/.cache/hydroservo/jax`` (``$XDG_CACHE_HOME``
+when set), so that a fresh clone on the same machine reuses it; an environment that already sets
+``JAX_COMPILATION_CACHE_DIR`` keeps its own."""
 
 import os
 import shutil
@@ -34,7 +35,8 @@ if os.environ.get("CI", "").lower() == "true":
 
 ROOT = Path(__file__).resolve().parent.parent
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:  # inherited by the workers and their subprocesses
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(ROOT / ".pytest_cache" / "jax")
+    _cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hydroservo" / "jax"
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_cache)
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # SBX's functions take 0.1-3 s each
 # the shared runs (session fixtures below, module fixtures of test_generalization) and about how many
 # seconds each takes to make on an idle 2-core machine (for the order of the work, below)
