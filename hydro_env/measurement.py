@@ -5,7 +5,24 @@ its first two derivatives [m, m/s, m/s^2]; the bounds F1, dF1/dt, F2, dF2/dt [m,
 The environment's ``measurement`` property returns this 12-vector; ``MEASUREMENT_FIELDS`` names it.
 """
 
+from __future__ import annotations
+
+import math
+
+from hydro_env.jit import njit
+
 MEASUREMENT_FIELDS = ("y", "v", "P1", "P2", "yd", "dyd", "ddyd", "F1", "dF1", "F2", "dF2", "t")
 N_MEAS = len(MEASUREMENT_FIELDS)
 # the slots, named after MEASUREMENT_FIELDS (the unpacking fails at import if the two disagree)
 M_Y, M_V, M_P1, M_P2, M_YD, M_DYD, M_DDYD, M_F1, M_DF1, M_F2, M_DF2, M_T = range(N_MEAS)
+
+
+@njit
+def measurement_finite(meas) -> bool:
+    """Whether every entry of the measurement is finite. A model-based controller given a NaN or inf
+    entry (a sensor dropout) commands 0 V for that period and leaves its states as they were, so
+    that it resumes from its last finite state instead of carrying NaN states for good."""
+    for i in range(N_MEAS):
+        if not math.isfinite(meas[i]):
+            return False
+    return True

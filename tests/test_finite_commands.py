@@ -106,3 +106,30 @@ def test_a_command_beyond_u_limit_is_clipped_to_it(name, meas0):
         m = meas0.copy()
         m[M_Y] = m[M_YD] + (-1) ** k * 5e-3
         assert abs(ctrl(m)) == 1e-3, (name, k)
+
+
+MODEL_BASED = [n for n in CONTROLLERS if n not in ("zero", "PID")]
+
+
+@pytest.mark.parametrize("name", MODEL_BASED)
+@pytest.mark.parametrize("channel", [M_Y, M_V, M_YD], ids=["y", "v", "yd"])
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_dropout_gives_0_v_and_the_controller_resumes_from_its_last_finite_state(name, channel, bad,
+                                                                                  meas0):
+    """A sensor dropout (one period with a NaN or inf entry) commands 0 V and holds every state, so
+    the next finite period gives bit for bit the command of a controller that never saw it (before,
+    the states went NaN and the command stayed at 0 V for the rest of the episode)."""
+    seen, unseen = make_controller(name, "example3"), make_controller(name, "example3")
+    for c in (seen, unseen):
+        c.reset()
+        c(meas0)
+    dropout, after = meas0.copy(), meas0.copy()
+    dropout[channel] = bad
+    after[M_Y] += 1e-4  # a later period, with an error the controller acts on
+    held = seen.state.copy()
+    assert seen(dropout) == 0.0
+    assert np.array_equal(seen.state, held)
+    u_seen, u_unseen = seen(after), unseen(after)
+    assert u_seen == u_unseen and math.isfinite(u_seen) and u_seen != 0.0
+    assert np.array_equal(seen.state, unseen.state)
+    assert np.isfinite(seen.state).all()
