@@ -50,20 +50,7 @@ from agents.barrier_transform import clamp_inside, zeta_mu
 from agents.integrators import exp_step, filter_step
 from agents.prescribed_time import prescribed_time
 from hydro_env.jit import njit
-from hydro_env.measurement import (
-    M_DF1,
-    M_DF2,
-    M_DYD,
-    M_F1,
-    M_F2,
-    M_P1,
-    M_P2,
-    M_T,
-    M_V,
-    M_Y,
-    M_YD,
-    measurement_finite,
-)
+from hydro_env.measurement import M_DF1, M_DF2, M_DYD, M_F1, M_F2, M_P1, M_P2, M_T, M_V, M_Y, M_YD
 from hydro_env.normal_form import g3_of, x3_of, xi3_of
 from hydro_env.params import P_PR, P_PS
 from hydro_env.validation import check_fields, check_nonnegative, check_positive, check_range
@@ -276,11 +263,8 @@ def c1_step(meas, nom, k, st, dt):
     """One control period of C1/C3/C4/C5/C1-AW: returns the voltage and advances st.
 
     The paper's C1 returns the unsaturated command (limited to u_limit); with u_sat > 0 it returns
-    sat(u) and feeds sat(u) - u to the auxiliary system. A non-finite measurement gives 0 V and
-    leaves st unchanged (``measurement_finite``).
+    sat(u) and feeds sat(u) - u to the auxiliary system.
     """
-    if not measurement_finite(meas):
-        return 0.0
     t = meas[M_T]
     if k[K_USE_PT] > 0.5:
         clock = t if k[K_CLOCK_RATE] == 1.0 else st[S_CLOCK]

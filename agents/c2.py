@@ -37,20 +37,7 @@ import numpy as np
 
 from agents.integrators import filter_step
 from hydro_env.jit import njit
-from hydro_env.measurement import (
-    M_DF1,
-    M_DF2,
-    M_DYD,
-    M_F1,
-    M_F2,
-    M_P1,
-    M_P2,
-    M_T,
-    M_V,
-    M_Y,
-    M_YD,
-    measurement_finite,
-)
+from hydro_env.measurement import M_DF1, M_DF2, M_DYD, M_F1, M_F2, M_P1, M_P2, M_T, M_V, M_Y, M_YD
 from hydro_env.normal_form import g3_of, x3_of
 from hydro_env.params import P_PR, P_PS
 from hydro_env.validation import check_fields, check_nonnegative, check_positive, check_range
@@ -100,8 +87,6 @@ class C2Params:
 
 @njit
 def c2_step(meas, nom, k, st, dt):
-    if not measurement_finite(meas):  # a dropout: 0 V, the states held (as C1)
-        return 0.0
     t = meas[M_T]
     p1 = min(math.exp(k[Q_BETA] * t), k[Q_P1MAX])
     yd, dyd = meas[M_YD], meas[M_DYD]

@@ -31,6 +31,7 @@ from agents.c1 import (
 from agents.c2 import N_C2_STATE, C2Params, c2_step
 from agents.pid import N_PID_STATE, PIDParams, pid_step
 from hydro_env.jit import njit
+from hydro_env.measurement import measurement_finite
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
 from hydro_env.validation import check_choice, check_keywords, field_names
@@ -40,6 +41,10 @@ KIND_C1, KIND_C2, KIND_PID, KIND_ZERO = range(4)
 
 @njit
 def controller_step(kind, meas, nom, params, state, dt):
+    # a sensor dropout (a NaN or inf entry): the model-based laws command 0 V and hold their states,
+    # so they resume from the last finite state (the PID keeps its own handling: its integral)
+    if kind != KIND_PID and not measurement_finite(meas):
+        return 0.0
     if kind == KIND_C1:
         return c1_step(meas, nom, params, state, dt)
     if kind == KIND_C2:

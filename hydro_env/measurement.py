@@ -19,9 +19,9 @@ M_Y, M_V, M_P1, M_P2, M_YD, M_DYD, M_DDYD, M_F1, M_DF1, M_F2, M_DF2, M_T = range
 
 @njit
 def measurement_finite(meas) -> bool:
-    """Whether every entry of the measurement is finite. A model-based controller given a NaN or inf
-    entry (a sensor dropout) commands 0 V for that period and leaves its states as they were, so
-    that it resumes from its last finite state instead of carrying NaN states for good."""
+    """Whether every entry of the measurement is finite. ``agents.controller.controller_step`` gives
+    the model-based laws a non-finite one (a sensor dropout) as 0 V with their states held, so that
+    they resume from their last finite state instead of carrying NaN states for good."""
     for i in range(N_MEAS):
         if not math.isfinite(meas[i]):
             return False
