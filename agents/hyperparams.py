@@ -95,6 +95,9 @@ class SACConfig:
     # the observation layout (hydro_env.observation.OBSERVATION_LAYOUTS): "deployable" drops the time
     # and the reference phase, for agents that must generalise beyond one trajectory
     observation: str = "full"
+    # the error-history feature (agents.residual.ResidualEnv, ``error_mean_s``): the leaky mean of the
+    # observed log-error over this time constant [s], one more observation slot; 0 = none
+    error_mean_s: float = 0.0
     # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, 2.5-3.4 times the training steps/s
     # on CPU; docs/backends.md)
     algo: str = "sb3"
@@ -123,6 +126,7 @@ class SACConfig:
              check_real("reference_amplitude_error_scales", self.reference_amplitude_error_scales, 0.0,
                    1e3, low_open=True))
         set_("reference_filter_hz", check_real("reference_filter_hz", self.reference_filter_hz, 0.1, 100.0))
+        set_("error_mean_s", check_real("error_mean_s", self.error_mean_s, 0.0, 100.0))
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """The keywords of SB3's SAC constructor, each given explicitly."""
@@ -184,7 +188,8 @@ class ResidualSACConfig(SACConfig):
 # values hashes as before the fields existed (agents.training.RunConfig.identity)
 # ("algo" came after the generalisation benchmark's committed spec too: ALGO_LATER)
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
-LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **ALGO_LATER}
+LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", "error_mean_s": 0.0,
+                                **ALGO_LATER}
 
 
 def read_hyperparams_file(path: str | os.PathLike, accepted_agents: list[str]) -> dict[str, dict]:

@@ -23,7 +23,13 @@ a = 0 gives C1 exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0). O
 its scenario from a family, the base controller is rebuilt at every reset for the draw's nominal
 plant. The observation is the environment's (see hydro_env.observation; its layout, "full" or
 "deployable", is the wrapped env's) plus four features: symlog(u_C1 / s) (the base action),
-the previous agent action, d / D and the correction rate dd / (D w_f). Reward: the mean of the
+the previous agent action, d / D and the correction rate dd / (D w_f) (:data:`EXTRA_FIELDS`). With
+``error_mean_s`` = tau > 0 a fifth, ``"error_mean"``: the leaky mean over tau of the observed
+log-error (the env's ``log_error`` feature, symlog(e_meas / error_scale)), updated every agent
+period, m_{k+1} = m_k + (T / tau) (f_{k+1} - m_k) from m_0 = 0. It is the error's recent history, which
+a deployed controller has too: with it a memoryless policy can act like an integral loop around
+the base controller and learn the plant's systematic error (a scripted a = -K m already cuts
+C1-AW's median Az on envelope-v0 by about half: docs/generalization.md). Reward: the mean of the
 environment's rewards over the agent period (the termination penalty included).
 """
 
@@ -50,6 +56,9 @@ from hydro_env.validation import check_choice, check_positive, check_range
 CHANNELS = ("voltage", "reference", "none")
 BASES = ("C1", "C1-AW")  # base controllers (both run the C1 kernel, KIND_C1)
 N_EXTRA = 4
+# the names of the features ResidualEnv appends to the env's observation, and the optional fifth
+EXTRA_FIELDS = ("base_action", "prev_action", "ref_correction", "ref_correction_rate")
+ERROR_MEAN_FIELD = "error_mean"
 
 
 def c1_command_scale(scenario: Scenario, seed: int = 12345, base: str = "C1") -> float:
@@ -70,7 +79,8 @@ class ResidualEnv(gym.Wrapper):
     def __init__(self, env: gym.Env, channel: str = "voltage", agent_period: float = 0.01,
                  authority_V: float | str = "auto", authority_factor: float = 1.0,
                  ref_amplitude: float | None = None, ref_filter_hz: float = 2.0,
-                 ref_bound_margin: float = 0.05, base_controller: str = "C1") -> None:
+                 ref_bound_margin: float = 0.05, base_controller: str = "C1",
+                 error_mean_s: float = 0.0) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
@@ -100,7 +110,16 @@ class ResidualEnv(gym.Wrapper):
             "ref_amplitude", 3.0 * sc.error_scale if ref_amplitude is None else ref_amplitude)
         self.ref_omega = 2.0 * math.pi * check_range("ref_filter_hz", ref_filter_hz, 0.1, 100.0)
         self.ref_bound_margin = check_range("ref_bound_margin", ref_bound_margin, 0.0, 0.45)
-        n = base.observation_space.shape[0] + N_EXTRA
+        # the error-history feature: its time constant [s] (0 = none) and the env's log_error slot (every
+        # layout has one)
+        self.error_mean_s = check_range("error_mean_s", error_mean_s, 0.0, 100.0)
+        if self.error_mean_s > 0.0 and self.error_mean_s < self.agent_period:
+            raise ValueError(f"error_mean_s = {error_mean_s!r} s is outside the allowed range: 0 (none) "
+                             f"or at least the agent period {self.agent_period} s")
+        self._log_error_slot = (base.observation_fields.index("log_error")
+                                if self.error_mean_s > 0.0 else -1)
+        self._error_mean = 0.0
+        n = base.observation_space.shape[0] + N_EXTRA + (self.error_mean_s > 0.0)
         self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(n,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._d = np.zeros(2)  # reference correction d [m] and its rate [m/s]
@@ -111,10 +130,24 @@ class ResidualEnv(gym.Wrapper):
         self._prev_a = 0.0
         self._u_base = 0.0
 
+    @property
+    def observation_fields(self) -> tuple[str, ...]:
+        """The names of the observation's slots: the env's, then :data:`EXTRA_FIELDS` (and
+        ``"error_mean"`` with ``error_mean_s`` > 0)."""
+        extra = EXTRA_FIELDS + ((ERROR_MEAN_FIELD,) if self.error_mean_s > 0.0 else ())
+        return tuple(self.base_env.observation_fields) + extra
+
     def _observation(self, base_obs: np.ndarray) -> np.ndarray:
         _extend_observation(base_obs, self._u_base, self.u_scale, self.channel == "none",
                             self._prev_a, self._d, self.ref_amplitude, self.ref_omega, self._obs)
+        if self._log_error_slot >= 0:
+            self._obs[-1] = self._error_mean
         return self._obs.copy()
+
+    def _update_error_mean(self, base_obs: np.ndarray) -> None:
+        if self._log_error_slot >= 0:
+            self._error_mean += (self.agent_period / self.error_mean_s) * (
+                float(base_obs[self._log_error_slot]) - self._error_mean)
 
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -125,6 +158,7 @@ class ResidualEnv(gym.Wrapper):
         self._d[:] = 0.0
         self._prev_a = 0.0
         self._u_base = 0.0
+        self._error_mean = 0.0
         return self._observation(obs), info
 
     def step(self, action: Any):
@@ -145,6 +179,7 @@ class ResidualEnv(gym.Wrapper):
         obs, reward, terminated, truncated, info = env.finish_periods(n, status, rsum, u, u_req,
                                                                       clip_unit(u_req / c.u_max))
         self._prev_a = a
+        self._update_error_mean(obs)
         info["u_base"] = self._u_base
         info["reference_correction"] = float(self._d[0])
         return self._observation(obs), reward, terminated, truncated, info

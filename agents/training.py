@@ -54,7 +54,6 @@ from hydro_env.validation import check_choice
 CONFIG_FORMAT = 2           # config.json without "format" is format 1 (converted on read)
 SEED_MAX = 2**32 - 1        # numpy's seeds are unsigned 32-bit integers
 RUN_ENTRIES = ("config.json", "model.zip", "monitor.csv", "checkpoints", "tb")
-EXTRA_OBS_FIELDS = ("base_action", "prev_action", "ref_correction", "ref_correction_rate")
 
 
 class RunFileError(ValueError):
@@ -81,7 +80,7 @@ def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
     else:
         env = gym.make("HydroServo-v0", scenario=scenario, observation=config.observation, **overrides)
     sc = env.unwrapped.scenario
-    kw: dict[str, Any] = {"ref_filter_hz": config.reference_filter_hz,
+    kw: dict[str, Any] = {"ref_filter_hz": config.reference_filter_hz, "error_mean_s": config.error_mean_s,
                           "ref_amplitude": (config.reference_amplitude_error_scales * sc.error_scale
                                             if ref_amplitude is None else ref_amplitude)}
     if isinstance(config, ResidualSACConfig):
@@ -155,7 +154,7 @@ class RunConfig:
         return cls(agent=agent, scenario=scenario, timesteps=int(timesteps), seed=int(seed),
                    channel=env.channel, agent_period_s=env.agent_period, authority_V=env.authority_V,
                    ref_amplitude_m=env.ref_amplitude,
-                   observation_fields=tuple(env.base_env.observation_fields) + EXTRA_OBS_FIELDS,
+                   observation_fields=env.observation_fields,
                    observation_shape=tuple(env.observation_space.shape), hyperparameters=config,
                    scenario_overrides=_jsonable(dict(scenario_overrides or {})), family=family,
                    curriculum=None if curriculum is None else curriculum.to_dict())
@@ -268,14 +267,15 @@ def _convert_format1(d: dict[str, Any]) -> dict[str, Any]:
 def check_compatible(config: RunConfig, env: ResidualEnv, scenario: str | None = None,
                      *, allow_scenario_mismatch: bool = False) -> None:
     """Raise ValueError naming what differs between a run's configuration and this environment
-    (observation layout and shape, channel, base controller, scenario or family, agent period)."""
+    (observation layout and shape, channel, base controller, the error-history feature's time
+    constant, scenario or family, agent period)."""
     base = env.base_env
     fam = base.family.name if base.family is not None else None
-    got = {"observation_fields": tuple(base.observation_fields) + EXTRA_OBS_FIELDS,
+    got = {"observation_fields": env.observation_fields,
            "observation_shape": tuple(env.observation_space.shape), "channel": env.channel,
-           "scenario": fam if fam is not None else base.scenario.name}
+           "error_mean_s": env.error_mean_s, "scenario": fam if fam is not None else base.scenario.name}
     want = {"observation_fields": config.observation_fields, "observation_shape": config.observation_shape,
-            "channel": config.channel,
+            "channel": config.channel, "error_mean_s": config.hyperparameters.error_mean_s,
             "scenario": config.family if config.family is not None else config.scenario}
     if config.channel != "none":
         got["base_controller"] = env.base_controller
