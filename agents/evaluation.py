@@ -168,16 +168,24 @@ class RunEvaluator:
         ``Mz``, ``Sz``, ``RMSE``, ``violated``, control effort) plus ``ended_early`` (the episode
         stopped before the scenario's duration)."""
         env = self.env(scenario)
-        sc = env.base_env.scenario
         try:
-            out = []
-            for seed in seeds:
-                (metrics,), _ = evaluate_residual(env, self.act, [int(seed)])
-                metrics["ended_early"] = bool(env.base_env.time < sc.duration - 0.5 * sc.control_period)
-                out.append(metrics)
+            return evaluate_policy(env, self.act, seeds)
         finally:
             env.close()
-        return out
+
+
+def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | None,
+                    seeds: list[int]) -> list[dict[str, Any]]:
+    """One deterministic episode of ``act`` (None: the base controller alone) on ``env`` per seed:
+    the metrics of :func:`episode_metrics` plus ``ended_early`` (the episode stopped before the
+    scenario's duration)."""
+    out = []
+    for seed in seeds:
+        (metrics,), _ = evaluate_residual(env, act, [int(seed)])
+        sc = env.base_env.scenario
+        metrics["ended_early"] = bool(env.base_env.time < sc.duration - 0.5 * sc.control_period)
+        out.append(metrics)
+    return out
 
 
 def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int]

@@ -1,0 +1,70 @@
+"""The scripted integral loop (agents.integral_loop) and its experiment."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.evaluation import evaluate_policy
+from agents.integral_loop import IntegralLoop
+from agents.residual import ERROR_MEAN_FIELD, make_residual_env
+from experiments import integral_loop
+
+KW = {"base_controller": "C1-AW", "error_mean_s": 1.0, "ref_filter_hz": 5.0}
+
+
+def test_the_action_is_minus_the_gain_times_the_feature_clipped():
+    env = make_residual_env("example3", channel="reference", observation="deployable", residual_kwargs=KW)
+    act = IntegralLoop(4.0).policy(env)
+    slot = env.observation_fields.index(ERROR_MEAN_FIELD)
+    obs = np.zeros(env.observation_space.shape, dtype=np.float32)
+    for m, want in ((0.1, -0.4), (-0.05, 0.2), (0.3, -1.0), (-2.0, 1.0), (0.0, 0.0)):
+        obs[slot] = m
+        assert act(obs)[0] == pytest.approx(want, abs=1e-7)
+    obs[:slot] = 5.0  # only the feature counts
+    obs[slot] = 0.1
+    assert act(obs)[0] == pytest.approx(-0.4, abs=1e-7)
+
+
+def test_it_is_refused_without_the_feature_and_with_a_bad_gain():
+    env = make_residual_env("example3", channel="reference")
+    with pytest.raises(ValueError, match="error_mean"):
+        IntegralLoop(1.0).policy(env)
+    with pytest.raises(ValueError, match="gain"):
+        IntegralLoop(-1.0)
+
+
+def test_the_loop_shrinks_the_systematic_error_of_c1_aw_on_a_mismatched_plant():
+    """The sanity check of a control law: on mismatch (flow gain, friction and disturbances off
+    the nominal model) the loop's Az is well below C1-AW's on every seed, and a gain of 0 gives
+    C1-AW bit for bit."""
+    env = make_residual_env("mismatch", channel="reference", observation="deployable", residual_kwargs=KW)
+    seeds = [10_000, 10_001]
+    base = evaluate_policy(env, None, seeds)
+    loop = evaluate_policy(env, IntegralLoop(6.0).policy(env), seeds)
+    off = evaluate_policy(env, IntegralLoop(0.0).policy(env), seeds)
+    assert all(lp["Az"] < 0.6 * b["Az"] for b, lp in zip(base, loop))
+    assert not any(lp["violated"] for lp in loop)
+    assert [o["Az"] for o in off] == [b["Az"] for b in base]
+
+
+@pytest.mark.costly(4)
+def test_the_experiment_writes_its_summary_on_a_small_budget(tmp_path):
+    s = integral_loop.main(["--out", str(tmp_path), "--gains", "0", "5", "--tune-draws", "3",
+                            "--fixed-seeds", "1", "--suite-limit", "2"])
+    assert s == json.loads((tmp_path / "summary.json").read_text())
+    assert (tmp_path / "summary.md").read_text().startswith("# C1-AW + integral loop")
+    t = s["tuning"]
+    assert s["gain"] == t["best_gain"] == min((float(g) for g in t["gains"]),
+                                              key=lambda g: t["gains"][repr(g)]["median_Az"])
+    assert t["gains"]["0.0"]["median_Az"] == t["base_median_Az"]  # gain 0 is C1-AW
+    for suite in integral_loop.SUITES:
+        agg = s["suites"][suite]["aggregate"]
+        rows = s["suites"][suite]["conditions"]
+        assert len(rows) == 2
+        wins = np.mean([r["Az"][integral_loop.NAME] < r["Az"]["C1-AW"] for r in rows])
+        assert agg[integral_loop.NAME]["win_rate"] == wins
+    with pytest.raises(SystemExit):
+        integral_loop.main(["--out", str(tmp_path), "--tune-draws", "0"])
