@@ -230,7 +230,8 @@ def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, no
             u_base = 0.0
             u_req = a * u_max
         else:
-            shaped[:] = meas
+            for i in range(meas.shape[0]):  # not shaped[:] = meas, whose shape check compiles
+                shaped[i] = meas[i]        # numba's string formatting (3-5 s on a cold cache)
             if channel == 1:
                 f1, f2, yd = meas[M_F1], meas[M_F2], meas[M_YD]
                 m = margin_frac * (f1 + f2)

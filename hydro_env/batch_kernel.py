@@ -94,7 +94,8 @@ def batch_control_step(mode, actions, x0, model_args, episode_args, sim_args, ba
             learner_observation(sim.meas, a_sat, ep.obs_scales, b.obs[i])
         elif m == MODE_RESET:
             xi, mi = sim.x, sim.meas
-            xi[:] = x0[i]
+            for j in range(xi.shape[0]):  # a loop, not xi[:] = x0[i] (see agents/residual.py)
+                xi[j] = x0[i, j]
             b.k[i] = 0
             b.prev_action[i] = 0.0
             observe(0.0, model, sim)

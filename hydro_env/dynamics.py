@@ -93,14 +93,16 @@ def friction_force(v, p):
     return f
 
 
-@njit(inline="always")
+# compiled once and called (LLVM still inlines it): numba-level inlining typed its body eight times
+# over in advance_period, 13 of the 32 s that a cold cache spent compiling the kernels
+@njit
 def plant_derivatives(y, v, p1, p2, uv, u_cmd, p, b_rel, be_rel, d1, q1, q2, general=True):
     """d/dt of (y, v, P1, P2, uv) for the held command u_cmd [V] and the disturbance values
     (B(t)/B, be(t)/be, d1 [N], q1, q2 [m^3/s]). Pressures are read clamped to [Pr, Ps].
 
     general=False skips the valve lag and the Coulomb/Stribeck branch (the same values when p has
-    neither): a constant at an inlined call site, it lets the compiler drop their branches and
-    calls from the integration loop."""
+    neither): a constant at each call site, it lets the compiler drop their branches and calls
+    from the integration loop."""
     ps, pr, a = p[P_PS], p[P_PR], p[P_A]
     p1 = min(max(p1, pr), ps)
     p2 = min(max(p2, pr), ps)

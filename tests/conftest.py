@@ -40,7 +40,7 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:  # inherited by the workers an
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # SBX's functions take 0.1-3 s each
 # the shared runs (session fixtures below, module fixtures of test_generalization) and about how many
 # seconds each takes to make on an idle 2-core machine (for the order of the work, below)
-SHARED_RUNS = {"reproduction": 14.0, "quick_benchmark": 25.0, "tiny_benchmark": 12.0, "family_run": 1.0}
+SHARED_RUNS = {"reproduction": 14.0, "quick_benchmark": 15.0, "tiny_benchmark": 12.0, "family_run": 1.0}
 WARMUP = "HYDROSERVO_TEST_WARMUP"  # the warm-up's "done" file, for the xdist workers
 WARMUP_SCRIPT = """
 import sys
@@ -134,8 +134,10 @@ def reproduction(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def quick_benchmark(tmp_path_factory):
-    """``python -m experiments.benchmark --quick --out DIR --workers 2`` once per session: (summary, DIR)."""
+    """``python -m experiments.benchmark --quick --out DIR --workers 1 --scenarios example3`` once
+    per session: (summary, DIR). One scenario and one worker process: the smoke run checks the
+    pipeline, not the scenarios (15 CPU-s instead of 28 for both on two workers)."""
     from experiments import benchmark
 
     out = tmp_path_factory.mktemp("benchmark")
-    return benchmark.main(["--out", str(out), "--quick", "--workers", "2"]), out
+    return benchmark.main(["--out", str(out), "--quick", "--workers", "1", "--scenarios", "example3"]), out

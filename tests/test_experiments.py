@@ -42,7 +42,8 @@ def test_benchmark_quick_smoke(quick_benchmark):
     s, tmp_path = quick_benchmark
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert set(saved["budget"]) >= {"timesteps", "seeds", "agent_period_s"}
-    for scen in ("example3", "mismatch"):
+    assert set(saved["scenarios"]) == {"example3"}  # the fixture's --scenarios
+    for scen in saved["scenarios"]:
         ctrls = saved["scenarios"][scen]
         assert set(ctrls) == {"C1", "PID", "SAC-residual", "SAC-residual-ref", "SAC"}
         for r in ctrls.values():

@@ -47,14 +47,15 @@ def test_without_it_the_layout_is_unchanged():
     assert env.observation_space.shape == (len(env.observation_fields),)
 
 
-@pytest.mark.parametrize("bad, match", [(-0.1, r"\[0.0, 100.0\]"), (0.005, "at least the agent period"),
-                                        (float("nan"), "error_mean_s")])
-def test_bad_time_constants_are_refused_by_name(bad, match):
-    with pytest.raises(ValueError, match="error_mean_s") as info:
-        make_residual_env("example3", channel="reference", residual_kwargs={"error_mean_s": bad}, **SHORT)
+@pytest.mark.parametrize("name, bad, match", [
+    ("error_mean_s", -0.1, r"\[0.0, 100.0\]"), ("error_mean_s", 0.005, "at least the agent period"),
+    ("error_mean_s", float("nan"), "error_mean_s")])
+def test_bad_settings_are_refused_by_name(name, bad, match):
+    with pytest.raises(ValueError, match=name) as info:
+        make_residual_env("example3", channel="reference", residual_kwargs={name: bad}, **SHORT)
     assert info.match(match)
-    with pytest.raises(ValueError, match="error_mean_s"):
-        ResidualSACConfig(error_mean_s=-1.0)
+    with pytest.raises(ValueError, match=name):
+        ResidualSACConfig(**{name: -1.0})
 
 
 def test_a_run_records_the_feature_and_refuses_an_env_without_it():
