@@ -19,6 +19,7 @@ and ``summary.md``, each complete or absent. About 1 minute on one core.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 import time
@@ -170,7 +171,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     summary["meta"] = {"command": "python -m experiments.integral_loop " + " ".join(args),
                        "wall_s": time.perf_counter() - t0, "tau_s": a.tau, "filter_hz": a.filter_hz,
                        "suite_limit": a.suite_limit,
-                       "machine": f"{platform.machine()}, {platform.platform()}"}
+                       "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"}
     atomic_write_json(out / "summary.json", summary)
     atomic_write_text(out / "summary.md", markdown(summary))
     print(markdown(summary))

@@ -268,13 +268,17 @@ def test_bad_configuration_is_refused(change: dict, match: str) -> None:
         GeneralizationConfig.from_dict({**TINY, **change})
 
 
-def test_evaluate_run_reproduces_a_committed_condition() -> None:
+@pytest.mark.parametrize("results", ["generalization", "generalization-error-mean"])
+def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     """The committed benchmark's best residual, seed 0, on one envelope-v0 condition: evaluate_run
-    gives the committed Az (the issue's check that the results are the models')."""
+    gives the committed Az (the issue's check that the results are the models'); the second run is
+    an SBX model with the error-history feature, rebuilt from what its config records."""
     from agents.evaluation import evaluate_run
     from hydro_env.suites import load
 
-    root = Path(__file__).resolve().parents[1] / "results" / "generalization"
+    if results != "generalization":
+        pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
+    root = Path(__file__).resolve().parents[1] / "results" / results
     summary = json.loads((root / "summary.json").read_text())
     name = summary["best_residual"]
     run = root / summary["runs"][name][0]
@@ -285,3 +289,28 @@ def test_evaluate_run_reproduces_a_committed_condition() -> None:
     # one machine gives it bit for bit; another CPU may round torch's matrix products differently
     assert m["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9)
     assert int(m["violated"]) <= row["violated"][name]
+
+
+def test_policy_slope_of_a_committed_run_matches_a_finite_difference_by_hand() -> None:
+    """experiments.policy_slope on the error-history run's seed 0, one condition: the slope it
+    reports is the median of the policy's finite differences in the field, recomputed here at the
+    first sampled step; an unknown field is refused by name."""
+    pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
+    from agents.evaluation import RunEvaluator
+    from experiments.policy_slope import policy_slope
+    from hydro_env.suites import load, load_data
+
+    run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization-error-mean" / "runs"
+               / "SAC-residual-ref-error-mean" / "seed0")
+    r = policy_slope(run_dir, "error_mean", conditions=1, skip_steps=990)
+    assert r["samples"] == 1  # steps 990 of a 1000-step episode
+    run = RunEvaluator(run_dir)
+    env = run.env(load("envelope-v0")[0])
+    obs, _ = env.reset(seed=int(load_data("envelope-v0")["conditions"][0]["seed"]))
+    for _ in range(990):
+        obs, *_ = env.step(run.act(obs))
+    moved = obs.copy()
+    moved[env.observation_fields.index("error_mean")] += 0.05
+    assert r["slope_median"] == pytest.approx(float((run.act(moved) - run.act(obs))[0]) / 0.05, rel=1e-6)
+    with pytest.raises(ValueError, match="'time'"):
+        policy_slope(run_dir, "time", conditions=1)
