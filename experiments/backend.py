@@ -200,9 +200,23 @@ def run_jobs(fn: Callable[[Job], Result], jobs: Sequence[Job], backend: Backend,
     return results  # type: ignore[return-value]
 
 
+def pool_context() -> Any:
+    """The process pool's start method: a fork server where the platform has one (Linux, macOS), which
+    imports :mod:`experiments.worker_preload` once and forks the workers from that clean process
+    (fresh processes, as with spawn, without spawn's 3.5 CPU-s of imports in each); spawn elsewhere."""
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return get_context("spawn")
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload(["experiments.worker_preload"])
+    return ctx
+
+
 def _run_process(fn: Callable[[Job], Result], jobs: Sequence[Job], pending: list[int],
                  backend: Backend, finish: Callable[[int, Result], None], prepare: bool) -> None:
-    """A spawn-context pool; a dead worker breaks the whole pool, so the unfinished jobs go to a new one.
+    """A process pool (:func:`pool_context`); a dead worker breaks the whole pool, so the unfinished
+    jobs go to a new one.
 
     Every job still unfinished when the pool broke is charged one retry (the pool cannot tell which
     worker died)."""
@@ -211,7 +225,7 @@ def _run_process(fn: Callable[[Job], Result], jobs: Sequence[Job], pending: list
     while todo:
         broken = False
         with ProcessPoolExecutor(max_workers=min(backend.workers, len(todo)),
-                                 mp_context=get_context("spawn")) as ex:
+                                 mp_context=pool_context()) as ex:
             futures = {ex.submit(run_job, fn, jobs[i], prepare): i for i in todo}
             while futures:
                 done, _ = wait(futures, return_when=FIRST_COMPLETED)

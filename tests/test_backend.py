@@ -27,6 +27,14 @@ def square(job: dict[str, Any]) -> dict[str, Any]:
     return {"x": job["x"], "y": job["x"] ** 2}
 
 
+def worker_state(job: dict[str, Any]) -> dict[str, Any]:
+    """What a pool worker holds before its job runs (with prepare=False: nothing initialised it)."""
+    import sys
+
+    return {"pid": os.getpid(), "modules": [m in sys.modules for m in ("torch", "agents", "jax")],
+            "omp": os.environ.get("OMP_NUM_THREADS")}
+
+
 def evaluate_c1(job: dict[str, Any]) -> dict[str, Any]:
     """A tiny real job: C1 on example3 for 0.3 s, through the env (needs the registry in the worker)."""
     from agents.evaluation import evaluate_scripted
@@ -97,6 +105,23 @@ def test_a_dead_worker_is_retried_and_reported_once(tmp_path: Path) -> None:
     assert flag.exists()                      # the first try really died
     assert [r["y"] for r in res] == [4, 9]
     assert sorted(calls) == [2, 3]
+
+
+def test_pool_workers_are_fresh_processes_forked_with_the_heavy_modules_loaded() -> None:
+    """On Linux the pool forks its workers from a fork server that imported torch and the project
+    once (experiments.worker_preload), with one BLAS/OpenMP thread, and never JAX; each worker is a
+    process of its own, not this one."""
+    import multiprocessing
+
+    from experiments.backend import pool_context
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        assert pool_context().get_start_method() == "spawn"
+        return
+    assert pool_context().get_start_method() == "forkserver"
+    (r,) = run_jobs(worker_state, [{}], Backend("process", 1), warm=None, prepare=False)
+    assert r["pid"] != os.getpid()
+    assert r["modules"] == [True, True, False] and r["omp"] == "1"
 
 
 def test_a_worker_that_keeps_dying_gives_up() -> None:
