@@ -8,7 +8,8 @@ still made once.
 Under xdist with a cold numba cache (a fresh clone, or sources just edited), every worker would
 compile the same kernels at the same time, and so would the processes the experiments spawn; so the
 controller compiles the common kernels once, in one process, while the workers collect the tests, and
-the workers wait for it before their first test. A serial run compiles lazily, as before.
+the workers wait for it before their first test (the SBX group's tests excepted: NO_WARMUP_WAIT). A
+serial run compiles lazily, as before.
 
 JAX (the SBX backend's tests) compiles each new model's jitted functions again, since a model's
 networks are part of the functions' cache key; XLA's persistent compilation cache (set below, before
@@ -88,14 +89,25 @@ def pytest_unconfigure(config):
         shutil.rmtree(Path(os.environ.pop(WARMUP)).parent, ignore_errors=True)
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _numba_warmup():
-    """In an xdist worker: wait until the controller's warm-up is done (at most 5 minutes)."""
+# the groups whose tests do not wait for the warm-up: the SBX tests spend most of a cold start in
+# JAX's compiler, so their worker compiles the few kernels it needs itself, on the core the warm-up
+# leaves idle, instead of waiting for all of them
+NO_WARMUP_WAIT = ("sbx",)
+_warmed = False
+
+
+@pytest.fixture(autouse=True)
+def _numba_warmup(request):
+    """In an xdist worker: before its first test outside NO_WARMUP_WAIT, wait until the controller's
+    warm-up is done (at most 5 minutes)."""
+    global _warmed
     done = os.environ.get(WARMUP)
-    if done:
-        deadline = time.monotonic() + 300
-        while not Path(done).exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
+    if _warmed or not done or _group(request.node) in NO_WARMUP_WAIT:
+        return
+    deadline = time.monotonic() + 300
+    while not Path(done).exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    _warmed = True
 
 
 def _group(item) -> str:
