@@ -98,6 +98,9 @@ class SACConfig:
     # the error-history feature (agents.residual.ResidualEnv, ``error_mean_s``): the leaky mean of the
     # observed log-error over this time constant [s], one more observation slot; 0 = none
     error_mean_s: float = 0.0
+    # the scripted integral loop as the agent's prior (ResidualEnv, ``integral_prior_gain``): the
+    # action applied is clip(a + clip(-k error_mean)); 0 = none
+    integral_prior_gain: float = 0.0
     # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, 2.5-3.4 times the training steps/s
     # on CPU; docs/backends.md)
     algo: str = "sb3"
@@ -127,6 +130,7 @@ class SACConfig:
                    1e3, low_open=True))
         set_("reference_filter_hz", check_real("reference_filter_hz", self.reference_filter_hz, 0.1, 100.0))
         set_("error_mean_s", check_real("error_mean_s", self.error_mean_s, 0.0, 100.0))
+        set_("integral_prior_gain", check_real("integral_prior_gain", self.integral_prior_gain, 0.0, 1e4))
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """The keywords of SB3's SAC constructor, each given explicitly."""
@@ -189,7 +193,7 @@ class ResidualSACConfig(SACConfig):
 # ("algo" came after the generalisation benchmark's committed spec too: ALGO_LATER)
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", "error_mean_s": 0.0,
-                                **ALGO_LATER}
+                                "integral_prior_gain": 0.0, **ALGO_LATER}
 
 
 def read_hyperparams_file(path: str | os.PathLike, accepted_agents: list[str]) -> dict[str, dict]:

@@ -22,11 +22,20 @@ on the frozen suites.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from agents.residual import ERROR_MEAN_FIELD, ResidualEnv
 from hydro_env.validation import check_range
+
+if TYPE_CHECKING:
+    from agents.residual import ResidualEnv
+
+
+def integral_action(gain: float, m: float) -> float:
+    """The loop's law: a = clip(-gain m, -1, 1) for the feature value m (also the prior of
+    ``ResidualEnv(integral_prior_gain=...)``)."""
+    return min(max(-gain * m, -1.0), 1.0)
 
 
 @dataclass(frozen=True)
@@ -41,6 +50,8 @@ class IntegralLoop:
 
     def policy(self, env: ResidualEnv):
         """``act(obs) -> action`` for ``env``; refused (ValueError) on an env without the feature."""
+        from agents.residual import ERROR_MEAN_FIELD
+
         if ERROR_MEAN_FIELD not in env.observation_fields:
             raise ValueError(f"IntegralLoop needs the residual env's {ERROR_MEAN_FIELD!r} feature: build "
                              "the env with error_mean_s > 0 (its observation fields are "
@@ -49,6 +60,6 @@ class IntegralLoop:
         gain = self.gain
 
         def act(obs: np.ndarray) -> np.ndarray:
-            return np.array([min(max(-gain * float(obs[slot]), -1.0), 1.0)], dtype=np.float32)
+            return np.array([integral_action(gain, float(obs[slot]))], dtype=np.float32)
 
         return act

@@ -29,7 +29,10 @@ log-error (the env's ``log_error`` feature, symlog(e_meas / error_scale)), updat
 period, m_{k+1} = m_k + (T / tau) (f_{k+1} - m_k) from m_0 = 0. It is the error's recent history, which
 a deployed controller has too: with it a memoryless policy can act like an integral loop around
 the base controller and learn the plant's systematic error (a scripted a = -K m already cuts
-C1-AW's median Az on envelope-v0 by about half: docs/generalization.md). Reward: the mean of the
+C1-AW's median Az on envelope-v0 by about half: docs/generalization.md). With
+``integral_prior_gain`` = k > 0 as well, that loop (agents.integral_loop) is the agent's prior: the
+action applied is clip(a + clip(-k m)), so a = 0 gives the loop bit for bit and the agent learns a
+residual on it (its own a is what ``prev_action`` holds). Reward: the mean of the
 environment's rewards over the agent period (the termination penalty included).
 """
 
@@ -43,6 +46,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.controller import KIND_C1, ScriptedController, controller_step, make_controller
+from agents.integral_loop import integral_action
 from hydro_env.core import O_ERROR, O_REWARD, EpisodeSpec, KernelModel, SimArrays, control_step
 from hydro_env.env import HydroServoEnv, action_value
 from hydro_env.jit import njit
@@ -80,7 +84,7 @@ class ResidualEnv(gym.Wrapper):
                  authority_V: float | str = "auto", authority_factor: float = 1.0,
                  ref_amplitude: float | None = None, ref_filter_hz: float = 2.0,
                  ref_bound_margin: float = 0.05, base_controller: str = "C1",
-                 error_mean_s: float = 0.0) -> None:
+                 error_mean_s: float = 0.0, integral_prior_gain: float = 0.0) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
@@ -119,6 +123,10 @@ class ResidualEnv(gym.Wrapper):
         self._log_error_slot = (base.observation_fields.index("log_error")
                                 if self.error_mean_s > 0.0 else -1)
         self._error_mean = 0.0
+        self.integral_prior_gain = check_range("integral_prior_gain", integral_prior_gain, 0.0, 1e4)
+        if self.integral_prior_gain > 0.0 and self.error_mean_s == 0.0:
+            raise ValueError(f"integral_prior_gain = {integral_prior_gain!r} acts on the error-history "
+                             "feature: give error_mean_s > 0 as well")
         n = base.observation_space.shape[0] + N_EXTRA + (self.error_mean_s > 0.0)
         self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(n,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -163,11 +171,15 @@ class ResidualEnv(gym.Wrapper):
 
     def step(self, action: Any):
         a = clip_unit(action_value(action))
+        applied = a
+        if self.integral_prior_gain > 0.0:  # the loop on the feature the agent saw, as a float32
+            m = float(np.float32(self._error_mean))  # action of the action space (the loop's policy)
+            applied = clip_unit(a + float(np.float32(integral_action(self.integral_prior_gain, m))))
         env = self.base_env
         c = env.core
         normals = env.block_normals(self.hold)
         status, n, rsum, u, u_req = _residual_block(
-            CHANNEL_CODE[self.channel], a, self.hold, env.step_index, c.model_args, c.episode_args,
+            CHANNEL_CODE[self.channel], applied, self.hold, env.step_index, c.model_args, c.episode_args,
             self._sim_args, normals,
             (self.c1.params, self.c1.state, self.c1.nominal),
             (self.authority_V, self.ref_amplitude, self.ref_omega, self.ref_bound_margin),

@@ -81,6 +81,7 @@ def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
         env = gym.make("HydroServo-v0", scenario=scenario, observation=config.observation, **overrides)
     sc = env.unwrapped.scenario
     kw: dict[str, Any] = {"ref_filter_hz": config.reference_filter_hz, "error_mean_s": config.error_mean_s,
+                          "integral_prior_gain": config.integral_prior_gain,
                           "ref_amplitude": (config.reference_amplitude_error_scales * sc.error_scale
                                             if ref_amplitude is None else ref_amplitude)}
     if isinstance(config, ResidualSACConfig):
@@ -273,9 +274,11 @@ def check_compatible(config: RunConfig, env: ResidualEnv, scenario: str | None =
     fam = base.family.name if base.family is not None else None
     got = {"observation_fields": env.observation_fields,
            "observation_shape": tuple(env.observation_space.shape), "channel": env.channel,
-           "error_mean_s": env.error_mean_s, "scenario": fam if fam is not None else base.scenario.name}
+           "error_mean_s": env.error_mean_s, "integral_prior_gain": env.integral_prior_gain,
+           "scenario": fam if fam is not None else base.scenario.name}
     want = {"observation_fields": config.observation_fields, "observation_shape": config.observation_shape,
             "channel": config.channel, "error_mean_s": config.hyperparameters.error_mean_s,
+            "integral_prior_gain": config.hyperparameters.integral_prior_gain,
             "scenario": config.family if config.family is not None else config.scenario}
     if config.channel != "none":
         got["base_controller"] = env.base_controller

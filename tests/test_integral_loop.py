@@ -68,3 +68,28 @@ def test_the_experiment_writes_its_summary_on_a_small_budget(tmp_path):
         assert agg[integral_loop.NAME]["win_rate"] == wins
     with pytest.raises(SystemExit):
         integral_loop.main(["--out", str(tmp_path), "--tune-draws", "0"])
+
+
+def test_as_a_prior_the_loop_is_what_a_zero_action_gives_bit_for_bit():
+    """ResidualEnv(integral_prior_gain=k) at a = 0 is the loop on the plain env, error and command
+    in every period; a nonzero action moves it, and the prior needs the feature."""
+    kw = {"duration": 2.0, "steady_window": (1.0, 2.0)}
+    prior = make_residual_env("mismatch", channel="reference", observation="deployable",
+                              residual_kwargs={**KW, "integral_prior_gain": 6.0}, **kw)
+    plain = make_residual_env("mismatch", channel="reference", observation="deployable",
+                              residual_kwargs=KW, **kw)
+    act = IntegralLoop(6.0).policy(plain)
+    obs_p, _ = prior.reset(seed=3)
+    obs, _ = plain.reset(seed=3)
+    moved = False
+    for _ in range(150):  # of the episode's 200 agent steps
+        obs_p, *_ = prior.step(np.zeros(1, dtype=np.float32))
+        obs, *_ = plain.step(act(obs))
+        assert np.array_equal(prior.last_block, plain.last_block)
+        moved |= abs(float(act(obs)[0])) > 0.05
+    assert moved  # the loop acted, so the comparison is not of zeros
+    prior.step(np.ones(1, dtype=np.float32))  # the agent's action adds to the loop's
+    plain.step(act(obs))
+    assert not np.array_equal(prior.last_block[:, 1], plain.last_block[:, 1])
+    with pytest.raises(ValueError, match="error_mean_s"):
+        make_residual_env("example3", channel="reference", residual_kwargs={"integral_prior_gain": 1.0})
