@@ -93,3 +93,26 @@ def test_as_a_prior_the_loop_is_what_a_zero_action_gives_bit_for_bit():
     assert not np.array_equal(prior.last_block[:, 1], plain.last_block[:, 1])
     with pytest.raises(ValueError, match="error_mean_s"):
         make_residual_env("example3", channel="reference", residual_kwargs={"integral_prior_gain": 1.0})
+
+
+def test_compare_conditions_against_the_committed_loop_by_hand():
+    """experiments.compare_conditions on the committed error-history run: seed 0's figures from the
+    two summaries by hand; a group the summary lacks is refused by name."""
+    from pathlib import Path
+
+    from experiments.compare_conditions import compare
+
+    root = Path(__file__).resolve().parents[1] / "results"
+    group = "SAC-residual-ref-error-mean"
+    r = compare(root / "generalization-error-mean", group, root / "integral-loop", "envelope-v0")
+    rows = json.loads((root / "generalization-error-mean" / "summary.json").read_text())["suites"][
+        "envelope-v0"]["conditions"]
+    loop = {c["condition"]: c["Az"][integral_loop.NAME] for c in json.loads(
+        (root / "integral-loop" / "summary.json").read_text())["suites"]["envelope-v0"]["conditions"]}
+    az0 = np.array([row["Az"][group][0] for row in rows])
+    ref = np.array([loop[row["id"]] for row in rows])
+    assert r["seeds"] == 5 and r["conditions"] == 64
+    assert r["per_seed"]["win_rate_vs_loop"][0] == np.mean(az0 < ref)
+    assert r["per_seed"]["median_vs_loop"][0] == pytest.approx(np.median(az0) / np.median(ref) - 1, rel=1e-12)
+    with pytest.raises(ValueError, match="'nope'"):
+        compare(root / "generalization-error-mean", "nope", root / "integral-loop", "envelope-v0")
