@@ -127,7 +127,7 @@ class ResidualEnv(gym.Wrapper):
         if self.integral_prior_gain > 0.0 and self.error_mean_s == 0.0:
             raise ValueError(f"integral_prior_gain = {integral_prior_gain!r} acts on the error-history "
                              "feature: give error_mean_s > 0 as well")
-        n = base.observation_space.shape[0] + N_EXTRA + (self.error_mean_s > 0.0)
+        n = len(self.observation_fields)
         self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(n,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._d = np.zeros(2)  # reference correction d [m] and its rate [m/s]

@@ -111,7 +111,7 @@ def markdown(summary: dict[str, Any]) -> str:
              f"`{m['command']}`; {m['wall_s']:.0f} s on {m['machine']}.", "",
              f"Integral loop a = clip(-k m) on C1-AW's reference channel (agents/integral_loop.py): "
              f"m = the leaky mean of the observed log-error over tau = {m['tau_s']} s, channel filter "
-             f"{m['filter_hz']} Hz. k chosen on {len(range(t['seeds'][0], t['seeds'][1] + 1))} draws of "
+             f"{m['filter_hz']} Hz. k chosen on {t['seeds'][1] - t['seeds'][0] + 1} draws of "
              f"`{t['family']}` (seeds {t['seeds'][0]}..{t['seeds'][1]}), not on the suites.", "",
              "| k | median Az on the tuning draws (m) | vs C1-AW |", "|---|---|---|"]
     for g, r in t["gains"].items():
@@ -157,8 +157,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     try:
         out = check_out_dir(a.out, option="--out")
         cfg = loop_config(a.tau, a.filter_hz)
-        IntegralLoop(max(a.gains))  # validates the gains before any work
-        IntegralLoop(min(a.gains))
+        for g in a.gains:  # validated before any work
+            IntegralLoop(g)
     except (OutPathError, TypeError, ValueError) as e:
         ap.error(str(e))
     t0 = time.perf_counter()
