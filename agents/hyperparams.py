@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from agents.residual import BASES
+from agents.residual import BASES, REWARD_BASELINES, REWARD_WINDOWS
 from hydro_env.observation import OBSERVATION_LAYOUTS
 from hydro_env.validation import check_choice, check_keywords
 
@@ -101,6 +101,11 @@ class SACConfig:
     # the scripted integral loop as the agent's prior (ResidualEnv, ``integral_prior_gain``): the
     # action applied is clip(a + clip(-k error_mean)); 0 = none
     integral_prior_gain: float = 0.0
+    # training rewards (ResidualEnv, ``reward_window``, ``reward_baseline``): "steady" counts only the
+    # scenario's steady window (where the suites take Az); "base" subtracts the base controller's
+    # reward on a shadow plant with the same draw and noise (the improvement over the base)
+    reward_window: str = "episode"
+    reward_baseline: str = "none"
     # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, 2.5-3.4 times the training steps/s
     # on CPU; docs/backends.md)
     algo: str = "sb3"
@@ -131,6 +136,8 @@ class SACConfig:
         set_("reference_filter_hz", check_real("reference_filter_hz", self.reference_filter_hz, 0.1, 100.0))
         set_("error_mean_s", check_real("error_mean_s", self.error_mean_s, 0.0, 100.0))
         set_("integral_prior_gain", check_real("integral_prior_gain", self.integral_prior_gain, 0.0, 1e4))
+        set_("reward_window", check_choice("reward_window", self.reward_window, REWARD_WINDOWS))
+        set_("reward_baseline", check_choice("reward_baseline", self.reward_baseline, REWARD_BASELINES))
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """The keywords of SB3's SAC constructor, each given explicitly."""
@@ -193,7 +200,8 @@ class ResidualSACConfig(SACConfig):
 # ("algo" came after the generalisation benchmark's committed spec too: ALGO_LATER)
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", "error_mean_s": 0.0,
-                                "integral_prior_gain": 0.0, **ALGO_LATER}
+                                "integral_prior_gain": 0.0, "reward_window": "episode",
+                                "reward_baseline": "none", **ALGO_LATER}
 
 
 def read_hyperparams_file(path: str | os.PathLike, accepted_agents: list[str]) -> dict[str, dict]:

@@ -32,8 +32,22 @@ the base controller and learn the plant's systematic error (a scripted a = -K m 
 C1-AW's median Az on envelope-v0 by about half: docs/generalization.md). With
 ``integral_prior_gain`` = k > 0 as well, that loop (agents.integral_loop) is the agent's prior: the
 action applied is clip(a + clip(-k m)), so a = 0 gives the loop bit for bit and the agent learns a
-residual on it (its own a is what ``prev_action`` holds). Reward: the mean of the
-environment's rewards over the agent period (the termination penalty included).
+residual on it (its own a is what ``prev_action`` holds).
+
+Reward: the mean of the environment's rewards over the agent period (the termination penalty
+included). Two training options change it, never the observation or the action (so a run is
+evaluated the same either way):
+
+- ``reward_window="steady"``: only periods that end inside the scenario's steady window count (the
+  window the suites' Az is taken over); the start transient then earns nothing, the penalty still
+  applies.
+- ``reward_baseline="base"``: minus the reward the base controller alone earns on a shadow plant
+  that starts from the same state, sees the same draw and the same measurement noise (the same
+  normals, period by period). The result is the per-period improvement over the base: 0 at a = 0,
+  bit for bit. The shadow's reward does not depend on the agent's actions, so the optimal policy is
+  unchanged, but how hard a draw is (its base error) no longer enters the critic's targets. It is a
+  simulation device for training; a deployed controller does not need it. After the shadow
+  leaves the bounds it stops, and the baseline is 0 from then on.
 """
 
 from __future__ import annotations
@@ -63,6 +77,8 @@ N_EXTRA = 4
 # the names of the features ResidualEnv appends to the env's observation, and the optional fifth
 EXTRA_FIELDS = ("base_action", "prev_action", "ref_correction", "ref_correction_rate")
 ERROR_MEAN_FIELD = "error_mean"
+REWARD_WINDOWS = ("episode", "steady")
+REWARD_BASELINES = ("none", "base")
 
 
 def c1_command_scale(scenario: Scenario, seed: int = 12345, base: str = "C1") -> float:
@@ -84,7 +100,8 @@ class ResidualEnv(gym.Wrapper):
                  authority_V: float | str = "auto", authority_factor: float = 1.0,
                  ref_amplitude: float | None = None, ref_filter_hz: float = 2.0,
                  ref_bound_margin: float = 0.05, base_controller: str = "C1",
-                 error_mean_s: float = 0.0, integral_prior_gain: float = 0.0) -> None:
+                 error_mean_s: float = 0.0, integral_prior_gain: float = 0.0,
+                 reward_window: str = "episode", reward_baseline: str = "none") -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
@@ -127,6 +144,12 @@ class ResidualEnv(gym.Wrapper):
         if self.integral_prior_gain > 0.0 and self.error_mean_s == 0.0:
             raise ValueError(f"integral_prior_gain = {integral_prior_gain!r} acts on the error-history "
                              "feature: give error_mean_s > 0 as well")
+        self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
+        self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
+        if self.reward_baseline == "base" and self.channel == "none":
+            raise ValueError("reward_baseline = 'base' needs a base controller; channel = 'none' has "
+                             "none (accepted there: 'none')")
+        self._shadow: _Shadow | None = None
         n = len(self.observation_fields)
         self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(n,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -157,12 +180,27 @@ class ResidualEnv(gym.Wrapper):
             self._error_mean += (self.agent_period / self.error_mean_s) * (
                 float(base_obs[self._log_error_slot]) - self._error_mean)
 
+    def _settings(self) -> tuple[float, float, float, float]:
+        return (self.authority_V, self.ref_amplitude, self.ref_omega, self.ref_bound_margin)
+
+    def _reward_steps(self) -> tuple[int, int]:
+        """The step indices (k_lo, k_hi) whose periods' rewards count: period k (ending at
+        (k + 1) dt) counts when k_lo <= k + 1 <= k_hi."""
+        if self.reward_window == "episode":
+            return (0, 1 << 62)
+        sc = self.base_env.scenario
+        t0, t1 = sc.steady_window
+        return (int(math.ceil(t0 / sc.control_period - 1e-9)), int(math.floor(t1 / sc.control_period + 1e-9)))
+
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         if self.base_env.family is not None:  # a new draw: the base controller of its nominal plant
             self.c1 = make_controller(self.base_controller, self.base_env.scenario)
         self.c1.reset()
+        if self.reward_baseline == "base":  # the base alone, from the state just reset
+            self._shadow = _Shadow(CHANNEL_CODE[self.channel], self.base_controller,
+                                   self.base_env)
         self._d[:] = 0.0
         self._prev_a = 0.0
         self._u_base = 0.0
@@ -178,12 +216,15 @@ class ResidualEnv(gym.Wrapper):
         env = self.base_env
         c = env.core
         normals = env.block_normals(self.hold)
+        k0 = env.step_index
+        window = self._reward_steps()
         status, n, rsum, u, u_req = _residual_block(
-            CHANNEL_CODE[self.channel], applied, self.hold, env.step_index, c.model_args, c.episode_args,
+            CHANNEL_CODE[self.channel], applied, self.hold, k0, c.model_args, c.episode_args,
             self._sim_args, normals,
-            (self.c1.params, self.c1.state, self.c1.nominal),
-            (self.authority_V, self.ref_amplitude, self.ref_omega, self.ref_bound_margin),
-            self._d, self._scratch, self._trace)
+            (self.c1.params, self.c1.state, self.c1.nominal), self._settings(),
+            self._d, self._scratch, self._trace, window)
+        if self._shadow is not None:
+            rsum -= self._shadow.advance(n, k0, normals, self._settings(), window)
         # (true error [m], applied u [V], reference correction d [m] and its rate [m/s] that C1
         # tracked) of each period
         self.last_block = self._trace[:n]
@@ -216,19 +257,21 @@ def _extend_observation(base, u_base, u_scale, no_base, prev_a, d, ref_amp, ref_
 
 @njit
 def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, normals, c1_args, settings,
-                    dstate, scratch, trace):
+                    dstate, scratch, trace, reward_steps):
     """Advance ``hold`` control periods of C1 + residual on the env's arrays, in one compiled call.
 
     From step index k0, on ``tuple()`` of the env's KernelModel, EpisodeSpec and SimArrays (``env.sim``), with
     normals[j] for period j; c1_args = (params, state, nominal) of C1, settings = (authority [V],
     reference amplitude [m], filter frequency [rad/s], bound margin fraction). Stops early on a
     violation or at the episode's last period. Returns (status, periods done, reward sum, last
-    applied u, last requested u); the same kernels as HydroServoEnv.step (control_step) and the
-    batch rollouts (controller_step).
+    applied u, last requested u); the reward sum holds the periods k with
+    reward_steps[0] <= k + 1 <= reward_steps[1]. The same kernels as HydroServoEnv.step
+    (control_step) and the batch rollouts (controller_step).
     """
     model, ep, s = KernelModel(*model_args), EpisodeSpec(*episode_args), SimArrays(*sim_args)
     cparams, cstate, nominal = c1_args
     authority, ref_amp, w, margin_frac = settings
+    k_lo, k_hi = reward_steps
     x, meas, out, dt, u_max, k_end = s.x, s.meas, s.out, ep.dt, ep.u_max, ep.n_steps
     shaped = np.empty(meas.shape[0])
     status = STATUS_OK
@@ -274,7 +317,8 @@ def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, no
         u = saturate(u_req, u_max)
         scratch[0] = u_base
         status = control_step((k0 + j) * dt, u, model, SimArrays(x, s.work, normals[j], meas, out))
-        rsum += out[O_REWARD]
+        if k_lo <= k0 + j + 1 <= k_hi:
+            rsum += out[O_REWARD]
         trace[j, 0] = out[O_ERROR]
         trace[j, 1] = u
         n = j + 1
@@ -283,6 +327,38 @@ def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, no
         if k0 + n >= k_end:
             break
     return status, n, rsum, u, u_req
+
+
+class _Shadow:
+    """The base controller alone on a copy of an env's plant, advanced in step with it on the same
+    normals: the reward baseline of ``reward_baseline="base"``."""
+
+    def __init__(self, channel: int, base_controller: str, env: HydroServoEnv) -> None:
+        self.channel = channel  # the wrapper's, so a = 0 here is the wrapper at a = 0, bit for bit
+        self.controller = make_controller(base_controller, env.scenario)
+        self.controller.reset()
+        self.env = env
+        self.sim_args = tuple(np.array(a, copy=True) for a in env.sim)
+        self.d = np.zeros(2)
+        self.scratch = np.zeros(1)
+        self.trace = np.zeros((0, 4))
+        self.alive = True
+
+    def advance(self, n: int, k0: int, normals: np.ndarray, settings: tuple, reward_steps: tuple[int, int]
+                ) -> float:
+        """n periods from step index k0 with a = 0; the reward sum (0 once the shadow has left the
+        bounds)."""
+        if not self.alive:
+            return 0.0
+        if self.trace.shape[0] < n:
+            self.trace = np.zeros((n, 4))
+        c, ctrl = self.env.core, self.controller
+        status, _, rsum, _, _ = _residual_block(
+            self.channel, 0.0, n, k0, c.model_args, c.episode_args, self.sim_args, normals,
+            (ctrl.params, ctrl.state, ctrl.nominal), settings, self.d, self.scratch, self.trace,
+            reward_steps)
+        self.alive = status == STATUS_OK
+        return rsum
 
 
 def make_residual_env(scenario: str | Scenario = "example3", channel: str = "voltage",

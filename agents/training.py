@@ -82,6 +82,7 @@ def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
     sc = env.unwrapped.scenario
     kw: dict[str, Any] = {"ref_filter_hz": config.reference_filter_hz, "error_mean_s": config.error_mean_s,
                           "integral_prior_gain": config.integral_prior_gain,
+                          "reward_window": config.reward_window, "reward_baseline": config.reward_baseline,
                           "ref_amplitude": (config.reference_amplitude_error_scales * sc.error_scale
                                             if ref_amplitude is None else ref_amplitude)}
     if isinstance(config, ResidualSACConfig):

@@ -1,0 +1,99 @@
+"""The residual env's training rewards: ``reward_window="steady"`` (only the steady window counts) and
+``reward_baseline="base"`` (minus the base controller's reward on a shadow plant with the same draw
+and noise), each checked against an independent computation."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents.hyperparams import ResidualSACConfig
+from agents.residual import ResidualEnv, make_residual_env
+from agents.training import residual_env
+
+SHORT = {"duration": 1.0, "steady_window": (0.5, 1.0)}
+
+
+def _episode(channel: str, actions: np.ndarray, seed: int, family: str | None = None, **residual):
+    kw = {"base_controller": "C1-AW", **residual}
+    if family:
+        env = ResidualEnv(gym.make("HydroServo-v0", family=family, observation="deployable", **SHORT),
+                          channel=channel, **kw)
+    else:
+        env = make_residual_env("mismatch", channel=channel, observation="deployable",
+                                residual_kwargs=kw, **SHORT)
+    env.reset(seed=seed)
+    rewards, errors, times = [], [], []
+    for a in actions:
+        _, r, terminated, truncated, info = env.step(np.array([a]))
+        rewards.append(r)
+        errors.append(env.last_block[:, 0].copy())
+        times.append(info["t"])
+        if terminated or truncated:
+            break
+    return np.array(rewards), errors, np.array(times), env
+
+
+def test_the_steady_window_reward_is_the_tracking_reward_inside_the_window_only():
+    """Per agent step, the mean over its 10 periods of -log(1 + |e| / e_s) for the periods ending
+    at t in [0.5, 1.0] s, 0 for the others: from the errors the wrapper reports, with numpy."""
+    actions = np.random.default_rng(3).uniform(-1, 1, 100)
+    r, errors, times, env = _episode("reference", actions, seed=4, reward_window="steady")
+    sc = env.base_env.scenario
+    dt = sc.control_period
+    for k, (rk, ek, tk) in enumerate(zip(r, errors, times, strict=True)):
+        t_end = tk - dt * (len(ek) - 1 - np.arange(len(ek)))  # each period's end time
+        inside = (t_end >= 0.5 - 1e-9) & (t_end <= 1.0 + 1e-9)
+        want = np.sum(np.where(inside, -np.log1p(np.abs(ek) / sc.error_scale), 0.0)) / len(ek)
+        assert rk == pytest.approx(want, rel=1e-12, abs=1e-15), k
+    assert np.all(r[:49] == 0.0) and np.all(r[50:] < 0.0)  # t = 0.5 s ends step 50
+    full, _, _, _ = _episode("reference", actions, seed=4)
+    np.testing.assert_array_equal(r[50:], full[50:])  # inside the window, the usual reward
+
+
+@pytest.mark.parametrize("channel", ["reference", "voltage"])
+def test_the_base_baseline_is_the_reward_minus_the_base_alone_on_the_same_draw_and_noise(channel):
+    """On a family (a new plant, start and reference at each reset) with noise: the reward is the
+    usual reward of these actions minus the usual reward of a = 0 from the same seed, step by step;
+    at a = 0 it is exactly 0."""
+    actions = 0.5 * np.sin(np.arange(100) / 7.0)
+    for seed in (11, 12):
+        r, _, _, _ = _episode(channel, actions, seed, family="envelope-random", reward_baseline="base")
+        mine, _, _, _ = _episode(channel, actions, seed, family="envelope-random")
+        base, _, _, _ = _episode(channel, np.zeros(100), seed, family="envelope-random")
+        n = min(len(r), len(base))
+        np.testing.assert_allclose(r[:n], mine[:n] - base[:n], rtol=0, atol=1e-12)
+        assert np.abs(mine - base[:len(mine)]).max() > 1e-3  # the actions changed the error
+        zero, _, _, _ = _episode(channel, np.zeros(100), seed, family="envelope-random",
+                                 reward_baseline="base")
+        assert np.all(zero == 0.0)
+
+
+def test_both_together_count_the_improvement_inside_the_window():
+    actions = np.full(100, 0.4)
+    r, _, _, _ = _episode("reference", actions, 5, reward_window="steady", reward_baseline="base")
+    mine, _, _, _ = _episode("reference", actions, 5, reward_window="steady")
+    base, _, _, _ = _episode("reference", np.zeros(100), 5, reward_window="steady")
+    np.testing.assert_allclose(r, mine - base, rtol=0, atol=1e-12)
+    assert np.all(r[:49] == 0.0) and np.abs(r[50:]).max() > 0.0
+
+
+def test_runs_pass_the_settings_to_their_env():
+    cfg = ResidualSACConfig(reward_window="steady", reward_baseline="base", base_controller="C1-AW")
+    env = residual_env("sac-residual-ref", "example3", cfg, SHORT)
+    assert (env.reward_window, env.reward_baseline) == ("steady", "base")
+
+
+@pytest.mark.parametrize("name, bad", [("reward_window", "transient"), ("reward_baseline", "C2")])
+def test_bad_settings_are_refused_by_name(name, bad):
+    with pytest.raises(ValueError, match=name) as info:
+        make_residual_env("example3", channel="reference", residual_kwargs={name: bad}, **SHORT)
+    assert info.match(repr(bad))
+    with pytest.raises(ValueError, match=name):
+        ResidualSACConfig(**{name: bad})
+
+
+def test_pure_sac_has_no_base_to_subtract():
+    with pytest.raises(ValueError, match="reward_baseline = 'base' needs a base controller"):
+        make_residual_env("example3", channel="none", residual_kwargs={"reward_baseline": "base"}, **SHORT)
