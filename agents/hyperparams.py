@@ -85,6 +85,9 @@ class SACConfig:
     ent_coef: float | str = "auto"
     target_entropy: float | str = "auto"
     net_arch: tuple[int, ...] = (64, 64)
+    # the actor's hidden layers when they differ from the critics' (net_arch); () = a linear actor,
+    # a = tanh(W obs + b); None = net_arch
+    actor_net_arch: tuple[int, ...] | None = None
     learning_starts: int = 1_000   # uniform random actions first (residual agents: see below)
     # the reference correction's size in error scales (0.3 mm in example3) and its filter, for every
     # channel (the observation scales d by it): with 1 mm at 5 Hz, random corrections excite C1 into
@@ -129,6 +132,13 @@ class SACConfig:
         if isinstance(arch, str) or not isinstance(arch, tuple | list) or not arch:
             raise TypeError(f"net_arch must be a non-empty list of layer widths, got {arch!r}")
         set_("net_arch", tuple(check_int(f"net_arch[{i}]", w, 1, 65536) for i, w in enumerate(arch)))
+        actor = self.actor_net_arch
+        if actor is not None:
+            if isinstance(actor, str) or not isinstance(actor, tuple | list):
+                raise TypeError(f"actor_net_arch must be null or a list of layer widths ([] = a linear "
+                                f"actor), got {actor!r}")
+            set_("actor_net_arch", tuple(check_int(f"actor_net_arch[{i}]", w, 1, 65536)
+                                         for i, w in enumerate(actor)))
         set_("learning_starts", check_int("learning_starts", self.learning_starts, 0))
         set_("reference_amplitude_error_scales",
              check_real("reference_amplitude_error_scales", self.reference_amplitude_error_scales, 0.0,
@@ -146,7 +156,8 @@ class SACConfig:
                 "train_freq": self.train_freq, "gradient_steps": self.gradient_steps,
                 "ent_coef": self.ent_coef, "target_entropy": self.target_entropy,
                 "learning_starts": self.learning_starts,
-                "policy_kwargs": {"net_arch": list(self.net_arch)}}
+                "policy_kwargs": {"net_arch": list(self.net_arch) if self.actor_net_arch is None else
+                                  {"pi": list(self.actor_net_arch), "qf": list(self.net_arch)}}}
 
     def to_dict(self, omit: dict[str, Any] | None = None) -> dict[str, Any]:
         """JSON-ready: every field by name, tuples as lists; a field of ``omit`` is left out where it
@@ -197,11 +208,12 @@ class ResidualSACConfig(SACConfig):
 
 # fields added after runs were committed, with the value those runs had: a configuration at these
 # values hashes as before the fields existed (agents.training.RunConfig.identity)
-# ("algo" came after the generalisation benchmark's committed spec too: ALGO_LATER)
+# ("algo" came after the generalisation benchmark's committed spec too: ALGO_LATER; SPEC_LATER are all
+# the fields that came after it, left out of experiments.generalization's spec at these values)
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
-LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", "error_mean_s": 0.0,
-                                "integral_prior_gain": 0.0, "reward_window": "episode",
-                                "reward_baseline": "none", **ALGO_LATER}
+SPEC_LATER: dict[str, Any] = {"error_mean_s": 0.0, "integral_prior_gain": 0.0, "reward_window": "episode",
+                              "reward_baseline": "none", "actor_net_arch": None, **ALGO_LATER}
+LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **SPEC_LATER}
 
 
 def read_hyperparams_file(path: str | os.PathLike, accepted_agents: list[str]) -> dict[str, dict]:

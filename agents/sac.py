@@ -182,6 +182,14 @@ def _held_ent_coef(model: BaseAlgorithm) -> Any:
     return model.ent_coef_init if hasattr(model, "ent_coef_init") else model.ent_coef
 
 
+def held_arch(model: BaseAlgorithm) -> tuple[tuple[int, ...] | None, tuple[int, ...]]:
+    """(actor_net_arch, net_arch) as a model holds them: a list is both (the actor's is None)."""
+    arch = model.policy_kwargs["net_arch"]
+    if isinstance(arch, dict):
+        return tuple(arch["pi"]), tuple(arch["qf"])
+    return None, tuple(arch)
+
+
 # each model-held hyperparameter and how to read it from a model (the others are the environment's)
 MODEL_HELD: dict[str, Callable[[Any], Any]] = {
     "algo": model_backend,
@@ -194,7 +202,8 @@ MODEL_HELD: dict[str, Callable[[Any], Any]] = {
     "gradient_steps": lambda m: m.gradient_steps,
     "ent_coef": _held_ent_coef,
     "target_entropy": lambda m: float(m.target_entropy),
-    "net_arch": lambda m: tuple(m.policy_kwargs["net_arch"]),
+    "net_arch": lambda m: held_arch(m)[1],
+    "actor_net_arch": lambda m: held_arch(m)[0],
     "learning_starts": lambda m: m.learning_starts,
     "actor_delay": lambda m: m.actor_delay,
     "warmup_noise": lambda m: m.warmup_noise,

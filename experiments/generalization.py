@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.hyperparams import ALGO_LATER
+from agents.hyperparams import SPEC_LATER
 from agents.residual import BASES
 from agents.sac import AGENT_KINDS, agent_config
 from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
@@ -198,7 +198,7 @@ class GeneralizationConfig:
         over: dict[str, Any] = {**self.hyperparameters.get(group.agent, {}), "observation": "deployable"}
         if AGENT_KINDS[group.agent].channel != "none":
             over["base_controller"] = group.base or self.base
-        return agent_config(group.agent, overrides=over).to_dict(omit=ALGO_LATER)
+        return agent_config(group.agent, overrides=over).to_dict(omit=SPEC_LATER)
 
     def spec(self) -> dict[str, Any]:
         """What a resumed benchmark must match: everything but the description and the workers."""

@@ -20,6 +20,8 @@ from hydro_env.family import FamilyMixture
 from hydro_env.measurement import M_DDYD, M_DYD, M_T
 from hydro_env.observation import DEPLOYABLE_REFERENCE_SCALES, OBS_FIELDS, OBSERVATION_LAYOUTS, TIME_FIELDS
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 # ----------------------------------------------------------------------------- the observation
 def test_deployable_layout_drops_time_and_phase_and_fixes_the_reference_scales() -> None:
@@ -161,6 +163,20 @@ def test_runs_of_earlier_versions_keep_their_identity() -> None:
     root = Path(__file__).resolve().parents[1] / "results" / "benchmark" / "runs"
     for p in sorted(root.glob("*/*/seed0/config.json")):
         assert RunConfig.read(p).family is None
+
+
+@pytest.mark.parametrize("results", sorted(p.name for p in (ROOT / "results").glob("generalization*")
+                                             if (p / "generalization_spec.json").is_file()))
+def test_committed_benchmarks_still_match_their_configuration(results: str) -> None:
+    """--resume and --summarize compare the committed spec with the configuration file's: fields
+    added to the agents' settings since (SPEC_LATER) must leave it alone at their defaults."""
+    from experiments.generalization import SPEC_FILE, GeneralizationConfig
+
+    out = ROOT / "results" / results
+    meta = json.loads((out / "summary.json").read_text())["meta"]
+    config = ROOT / "experiments" / Path(meta["config"]).name
+    spec = json.loads((out / SPEC_FILE).read_text())
+    assert json.loads(json.dumps(GeneralizationConfig.read(config).spec())) == spec
 
 
 def test_evaluate_run_serves_any_scenario_of_the_same_scales(family_run: Path) -> None:
