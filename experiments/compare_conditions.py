@@ -52,6 +52,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--suite", default="envelope-v0")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
+    if a.out is not None and a.out.is_dir():
+        ap.error(f"--out = {str(a.out)!r} is a folder; give the JSON file to write, e.g. "
+                 f"{str(a.out / ('against_loop_' + a.suite + '.json'))!r}")
     try:
         r = compare(a.learned, a.group, a.loop, a.suite)
     except (FileNotFoundError, KeyError, ValueError) as e:

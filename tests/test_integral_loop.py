@@ -116,3 +116,12 @@ def test_compare_conditions_against_the_committed_loop_by_hand():
     assert r["per_seed"]["median_vs_loop"][0] == pytest.approx(np.median(az0) / np.median(ref) - 1, rel=1e-12)
     with pytest.raises(ValueError, match="'nope'"):
         compare(root / "generalization-error-mean", "nope", root / "integral-loop", "envelope-v0")
+
+
+def test_compare_conditions_refuses_a_folder_as_its_output(tmp_path, capsys):
+    from experiments.compare_conditions import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["--learned", "results/generalization-error-mean", "--group", "g", "--out", str(tmp_path)])
+    assert info.value.code == 2
+    assert "is a folder; give the JSON file to write" in capsys.readouterr().err
