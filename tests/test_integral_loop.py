@@ -125,3 +125,30 @@ def test_compare_conditions_refuses_a_folder_as_its_output(tmp_path, capsys):
         main(["--learned", "results/generalization-error-mean", "--group", "g", "--out", str(tmp_path)])
     assert info.value.code == 2
     assert "is a folder; give the JSON file to write" in capsys.readouterr().err
+
+
+def test_training_return_of_a_committed_run_by_hand():
+    """experiments.training_return on one draw: the zero action's mean reward per step is the mean
+    over every control period of -log(1 + |e| / e_s), from the error trace of the same episode run
+    through agents.evaluation; the loop's Az is IntegralLoop's on the same env and seed."""
+    from pathlib import Path
+
+    from agents.evaluation import RunEvaluator, evaluate_residual
+    from experiments.training_return import DRAW_SEED0, run_returns
+    from hydro_env.families import get_family
+    from hydro_env.family import scenario_from_draw
+
+    run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization-error-mean" / "runs"
+               / "SAC-residual-ref-error-mean" / "seed0")
+    r = run_returns(run_dir, draws=1, gain=6.0)
+    assert sorted(r["policies"]) == ["agent", "loop", "zero"] and r["loop_policy"] == "loop"
+    run = RunEvaluator(run_dir)
+    sc = scenario_from_draw(get_family("envelope-random").draw(np.random.default_rng(DRAW_SEED0)))
+    env = run.env(sc)
+    (zero,), trace = evaluate_residual(env, None, [DRAW_SEED0])
+    want = np.mean(-np.log1p(np.abs(trace["e"]) / sc.error_scale))
+    assert r["policies"]["zero"]["mean_reward"] == pytest.approx(want, rel=1e-9)
+    assert r["policies"]["zero"]["Az"] == [zero["Az"]]
+    (loop,), _ = evaluate_residual(env, integral_loop.IntegralLoop(6.0).policy(env), [DRAW_SEED0])
+    assert r["policies"]["loop"]["Az"] == [loop["Az"]]
+    assert loop["Az"] < zero["Az"]
