@@ -173,8 +173,7 @@ def test_committed_benchmarks_still_match_their_configuration(results: str) -> N
     from experiments.generalization import SPEC_FILE, GeneralizationConfig
 
     out = ROOT / "results" / results
-    meta = json.loads((out / "summary.json").read_text())["meta"]
-    config = ROOT / "experiments" / Path(meta["config"]).name
+    config = ROOT / "experiments" / f"{results}.json"  # results/NAME was run from experiments/NAME.json
     spec = json.loads((out / SPEC_FILE).read_text())
     assert json.loads(json.dumps(GeneralizationConfig.read(config).spec())) == spec
 
