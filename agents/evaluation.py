@@ -67,18 +67,21 @@ def evaluate_scripted(name: str, scenario: str | Scenario, seeds: list[int],
 
 
 def evaluate_residual(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | None,
-                      seeds: list[int]) -> tuple[list[dict[str, Any]], dict[str, np.ndarray]]:
+                      seeds: list[int], with_reward: bool = False
+                      ) -> tuple[list[dict[str, Any]], dict[str, np.ndarray]]:
     """An agent (``act(obs) -> action``; None = zero action, i.e. C1) on a ResidualEnv (on a family
-    env, each seed's episode is judged on its own draw)."""
+    env, each seed's episode is judged on its own draw). ``with_reward`` adds ``mean_reward``, the
+    env's reward averaged over the agent steps (what SAC maximises, undiscounted)."""
     results, first = [], {}
     for i, seed in enumerate(seeds):
         obs, _ = env.reset(seed=seed)
         sc = env.base_env.scenario
         dt = sc.control_period
-        es, us = [], []
+        es, us, rewards = [], [], []
         while True:
             action = np.zeros(1, dtype=np.float32) if act is None else act(obs)
-            obs, _, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(reward)
             es.append(env.last_block[:, 0].copy())
             us.append(env.last_block[:, 1].copy())
             if terminated or truncated:
@@ -86,6 +89,8 @@ def evaluate_residual(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] 
         e, u = np.concatenate(es), np.concatenate(us)
         t = dt * np.arange(1, e.size + 1)
         results.append(episode_metrics(t, e, u, sc, terminated))
+        if with_reward:
+            results[-1]["mean_reward"] = float(np.mean(rewards))
         if i == 0:
             first = {"t": t, "e": e, "u": u}
     return results, first

@@ -150,6 +150,10 @@ class ResidualEnv(gym.Wrapper):
             raise ValueError("reward_baseline = 'base' needs a base controller; channel = 'none' has "
                              "none (accepted there: 'none')")
         self._shadow: _Shadow | None = None
+        # the block kernel's settings, fixed for the env's life, and the reward's step window, fixed
+        # per scenario (set again at each reset: a family draws a new one)
+        self._block_settings = (self.authority_V, self.ref_amplitude, self.ref_omega, self.ref_bound_margin)
+        self._reward_k = self._reward_steps()
         n = len(self.observation_fields)
         self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, shape=(n,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -180,9 +184,6 @@ class ResidualEnv(gym.Wrapper):
             self._error_mean += (self.agent_period / self.error_mean_s) * (
                 float(base_obs[self._log_error_slot]) - self._error_mean)
 
-    def _settings(self) -> tuple[float, float, float, float]:
-        return (self.authority_V, self.ref_amplitude, self.ref_omega, self.ref_bound_margin)
-
     def _reward_steps(self) -> tuple[int, int]:
         """The step indices (k_lo, k_hi) whose periods' rewards count: period k (ending at
         (k + 1) dt) counts when k_lo <= k + 1 <= k_hi."""
@@ -198,6 +199,7 @@ class ResidualEnv(gym.Wrapper):
         if self.base_env.family is not None:  # a new draw: the base controller of its nominal plant
             self.c1 = make_controller(self.base_controller, self.base_env.scenario)
         self.c1.reset()
+        self._reward_k = self._reward_steps()
         if self.reward_baseline == "base":  # the base alone, from the state just reset
             self._shadow = _Shadow(CHANNEL_CODE[self.channel], self.base_controller,
                                    self.base_env)
@@ -217,14 +219,13 @@ class ResidualEnv(gym.Wrapper):
         c = env.core
         normals = env.block_normals(self.hold)
         k0 = env.step_index
-        window = self._reward_steps()
         status, n, rsum, u, u_req = _residual_block(
             CHANNEL_CODE[self.channel], applied, self.hold, k0, c.model_args, c.episode_args,
             self._sim_args, normals,
-            (self.c1.params, self.c1.state, self.c1.nominal), self._settings(),
-            self._d, self._scratch, self._trace, window)
+            (self.c1.params, self.c1.state, self.c1.nominal), self._block_settings,
+            self._d, self._scratch, self._trace, self._reward_k)
         if self._shadow is not None:
-            rsum -= self._shadow.advance(n, k0, normals, self._settings(), window)
+            rsum -= self._shadow.advance(n, k0, normals, self._block_settings, self._reward_k)
         # (true error [m], applied u [V], reference correction d [m] and its rate [m/s] that C1
         # tracked) of each period
         self.last_block = self._trace[:n]

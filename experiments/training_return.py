@@ -22,29 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluation import RunEvaluator, episode_metrics
+from agents.evaluation import RunEvaluator, evaluate_residual
 from agents.integral_loop import IntegralLoop
 from hydro_env.atomic import atomic_write_json
 from hydro_env.families import get_family
 from hydro_env.family import scenario_from_draw
 
 DRAW_SEED0 = 30_000
-
-
-def episode(env, act, obs: np.ndarray) -> tuple[float, float]:
-    """(mean reward per agent step, Az [m]) of one episode from ``obs``, the env's reset observation."""
-    rewards, es, us = [], [], []
-    while True:
-        obs, r, terminated, truncated, _ = env.step(act(obs))
-        rewards.append(r)
-        es.append(env.last_block[:, 0].copy())
-        us.append(env.last_block[:, 1].copy())
-        if terminated or truncated:
-            break
-    sc = env.base_env.scenario
-    e, u = np.concatenate(es), np.concatenate(us)
-    t = sc.control_period * np.arange(1, e.size + 1)
-    return float(np.mean(rewards)), float(episode_metrics(t, e, u, sc, terminated)["Az"])
 
 
 def run_returns(run_dir: Path, draws: int, gain: float) -> dict[str, Any]:
@@ -62,11 +46,10 @@ def run_returns(run_dir: Path, draws: int, gain: float) -> dict[str, Any]:
         if not on_loop:
             policies["loop"] = IntegralLoop(gain).policy(env)
         for name, act in policies.items():
-            obs, _ = env.reset(seed=DRAW_SEED0 + i)
-            r, az = episode(env, act, obs)
+            (m,), _ = evaluate_residual(env, act, [DRAW_SEED0 + i], with_reward=True)
             out.setdefault(name, {"reward": [], "Az": []})
-            out[name]["reward"].append(r)
-            out[name]["Az"].append(az)
+            out[name]["reward"].append(m["mean_reward"])
+            out[name]["Az"].append(m["Az"])
         env.close()
     loop = "zero" if on_loop else "loop"
     diff = np.array(out["agent"]["reward"]) - np.array(out[loop]["reward"])
