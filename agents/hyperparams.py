@@ -104,6 +104,9 @@ class SACConfig:
     # the scripted integral loop as the agent's prior (ResidualEnv, ``integral_prior_gain``): the
     # action applied is clip(a + clip(-k error_mean)); 0 = none
     integral_prior_gain: float = 0.0
+    # the learned residual's share of the action range on top of that prior (ResidualEnv,
+    # ``residual_authority``): clip(s a + loop); 1 = the whole range
+    residual_authority: float = 1.0
     # training rewards (ResidualEnv, ``reward_window``, ``reward_baseline``): "steady" counts only the
     # scenario's steady window (where the suites take Az); "base" subtracts the base controller's
     # reward on a shadow plant with the same draw and noise (the improvement over the base)
@@ -146,6 +149,11 @@ class SACConfig:
         set_("reference_filter_hz", check_real("reference_filter_hz", self.reference_filter_hz, 0.1, 100.0))
         set_("error_mean_s", check_real("error_mean_s", self.error_mean_s, 0.0, 100.0))
         set_("integral_prior_gain", check_real("integral_prior_gain", self.integral_prior_gain, 0.0, 1e4))
+        set_("residual_authority", check_real("residual_authority", self.residual_authority, 0.0, 1.0,
+                                              low_open=True))
+        if self.residual_authority != 1.0 and self.integral_prior_gain == 0.0:
+            raise ValueError(f"residual_authority = {self.residual_authority!r} bounds the residual on the "
+                             "integral prior: give integral_prior_gain > 0 as well")
         set_("reward_window", check_choice("reward_window", self.reward_window, REWARD_WINDOWS))
         set_("reward_baseline", check_choice("reward_baseline", self.reward_baseline, REWARD_BASELINES))
 
@@ -212,7 +220,8 @@ class ResidualSACConfig(SACConfig):
 # the fields that came after it, left out of experiments.generalization's spec at these values)
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
 SPEC_LATER: dict[str, Any] = {"error_mean_s": 0.0, "integral_prior_gain": 0.0, "reward_window": "episode",
-                              "reward_baseline": "none", "actor_net_arch": None, **ALGO_LATER}
+                              "reward_baseline": "none", "actor_net_arch": None, "residual_authority": 1.0,
+                              **ALGO_LATER}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **SPEC_LATER}
 
 

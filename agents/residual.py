@@ -31,8 +31,10 @@ a deployed controller has too: with it a memoryless policy can act like an integ
 the base controller and learn the plant's systematic error (a scripted a = -K m already cuts
 C1-AW's median Az on envelope-v0 by about half: docs/generalization.md). With
 ``integral_prior_gain`` = k > 0 as well, that loop (agents.integral_loop) is the agent's prior: the
-action applied is clip(a + clip(-k m)), so a = 0 gives the loop bit for bit and the agent learns a
-residual on it (its own a is what ``prev_action`` holds).
+action applied is clip(s a + clip(-k m)), so a = 0 gives the loop bit for bit and the agent learns a
+residual on it (its own a is what ``prev_action`` holds). ``residual_authority`` = s in (0, 1]
+(default 1) bounds that residual to s of the action range on top of the loop: the learned part
+can then move the loop's correction by at most s D.
 
 Reward: the mean of the environment's rewards over the agent period (the termination penalty
 included). Two training options change it, never the observation or the action (so a run is
@@ -101,7 +103,8 @@ class ResidualEnv(gym.Wrapper):
                  ref_amplitude: float | None = None, ref_filter_hz: float = 2.0,
                  ref_bound_margin: float = 0.05, base_controller: str = "C1",
                  error_mean_s: float = 0.0, integral_prior_gain: float = 0.0,
-                 reward_window: str = "episode", reward_baseline: str = "none") -> None:
+                 reward_window: str = "episode", reward_baseline: str = "none",
+                 residual_authority: float = 1.0) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
@@ -144,6 +147,13 @@ class ResidualEnv(gym.Wrapper):
         if self.integral_prior_gain > 0.0 and self.error_mean_s == 0.0:
             raise ValueError(f"integral_prior_gain = {integral_prior_gain!r} acts on the error-history "
                              "feature: give error_mean_s > 0 as well")
+        self.residual_authority = check_range("residual_authority", residual_authority, 0.0, 1.0,
+                                              low_open=True)
+        if self.residual_authority != 1.0 and self.integral_prior_gain == 0.0:
+            # without a prior it would only rescale the channel: ref_amplitude / authority_factor do that
+            raise ValueError(f"residual_authority = {residual_authority!r} bounds the residual on the "
+                             "integral prior: give integral_prior_gain > 0 as well (without one, scale "
+                             "the channel by ref_amplitude or authority_factor)")
         self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
         self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
         if self.reward_baseline == "base" and self.channel == "none":
@@ -214,7 +224,8 @@ class ResidualEnv(gym.Wrapper):
         applied = a
         if self.integral_prior_gain > 0.0:  # the loop on the feature the agent saw, as a float32
             m = float(np.float32(self._error_mean))  # action of the action space (the loop's policy)
-            applied = clip_unit(a + float(np.float32(integral_action(self.integral_prior_gain, m))))
+            applied = clip_unit(self.residual_authority * a
+                                + float(np.float32(integral_action(self.integral_prior_gain, m))))
         env = self.base_env
         c = env.core
         normals = env.block_normals(self.hold)

@@ -82,6 +82,7 @@ def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
     sc = env.unwrapped.scenario
     kw: dict[str, Any] = {"ref_filter_hz": config.reference_filter_hz, "error_mean_s": config.error_mean_s,
                           "integral_prior_gain": config.integral_prior_gain,
+                          "residual_authority": config.residual_authority,
                           "reward_window": config.reward_window, "reward_baseline": config.reward_baseline,
                           "ref_amplitude": (config.reference_amplitude_error_scales * sc.error_scale
                                             if ref_amplitude is None else ref_amplitude)}
@@ -276,10 +277,12 @@ def check_compatible(config: RunConfig, env: ResidualEnv, scenario: str | None =
     got = {"observation_fields": env.observation_fields,
            "observation_shape": tuple(env.observation_space.shape), "channel": env.channel,
            "error_mean_s": env.error_mean_s, "integral_prior_gain": env.integral_prior_gain,
+           "residual_authority": env.residual_authority,
            "scenario": fam if fam is not None else base.scenario.name}
     want = {"observation_fields": config.observation_fields, "observation_shape": config.observation_shape,
             "channel": config.channel, "error_mean_s": config.hyperparameters.error_mean_s,
             "integral_prior_gain": config.hyperparameters.integral_prior_gain,
+            "residual_authority": config.hyperparameters.residual_authority,
             "scenario": config.family if config.family is not None else config.scenario}
     if config.channel != "none":
         got["base_controller"] = env.base_controller

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from agents.evaluation import evaluate_policy
+from agents.hyperparams import ResidualSACConfig
 from agents.integral_loop import IntegralLoop
 from agents.residual import ERROR_MEAN_FIELD, make_residual_env
 from experiments import integral_loop
@@ -93,6 +94,35 @@ def test_as_a_prior_the_loop_is_what_a_zero_action_gives_bit_for_bit():
     assert not np.array_equal(prior.last_block[:, 1], plain.last_block[:, 1])
     with pytest.raises(ValueError, match="error_mean_s"):
         make_residual_env("example3", channel="reference", residual_kwargs={"integral_prior_gain": 1.0})
+
+
+def test_the_residual_authority_scales_the_agent_s_part_only():
+    """With residual_authority = s the action applied is clip(s a + loop): an agent's a on it gives
+    the same periods, bit for bit, as the action s a at authority 1 (dyadic values, so s a is exact in
+    float32); a = 0 is still the loop. Bad values and an authority without a prior are refused."""
+    kw = {"duration": 1.0, "steady_window": (0.5, 1.0)}
+    prior = {**KW, "integral_prior_gain": 6.0}
+    half = make_residual_env("mismatch", channel="reference", observation="deployable",
+                             residual_kwargs={**prior, "residual_authority": 0.5}, **kw)
+    full = make_residual_env("mismatch", channel="reference", observation="deployable",
+                             residual_kwargs=prior, **kw)
+    half.reset(seed=4)
+    full.reset(seed=4)
+    actions = [1.0, -1.0, 0.5, -0.75, 0.0, 0.25] * 10
+    for a in actions:
+        half.step(np.array([a], dtype=np.float32))
+        full.step(np.array([0.5 * a], dtype=np.float32))
+        assert np.array_equal(half.last_block, full.last_block)
+    for bad in (0.0, 1.5, -0.5):
+        with pytest.raises(ValueError, match="residual_authority"):
+            make_residual_env("example3", channel="reference",
+                              residual_kwargs={**prior, "residual_authority": bad})
+    with pytest.raises(ValueError, match="integral_prior_gain"):
+        make_residual_env("example3", channel="reference", residual_kwargs={**KW, "residual_authority": 0.5})
+    with pytest.raises(ValueError, match="residual_authority"):
+        ResidualSACConfig(residual_authority=0.5)  # no prior
+    with pytest.raises(ValueError, match="residual_authority"):
+        ResidualSACConfig(error_mean_s=1.0, integral_prior_gain=6.0, residual_authority=2.0)
 
 
 def test_compare_conditions_against_the_committed_loop_by_hand():
