@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from agents.residual import BASES, REWARD_BASELINES, REWARD_WINDOWS
+from agents.residual import BASES, REWARD_BASELINES, REWARD_WINDOWS, check_residual_authority
 from hydro_env.observation import OBSERVATION_LAYOUTS
 from hydro_env.validation import check_choice, check_keywords
 
@@ -149,11 +149,8 @@ class SACConfig:
         set_("reference_filter_hz", check_real("reference_filter_hz", self.reference_filter_hz, 0.1, 100.0))
         set_("error_mean_s", check_real("error_mean_s", self.error_mean_s, 0.0, 100.0))
         set_("integral_prior_gain", check_real("integral_prior_gain", self.integral_prior_gain, 0.0, 1e4))
-        set_("residual_authority", check_real("residual_authority", self.residual_authority, 0.0, 1.0,
-                                              low_open=True))
-        if self.residual_authority != 1.0 and self.integral_prior_gain == 0.0:
-            raise ValueError(f"residual_authority = {self.residual_authority!r} bounds the residual on the "
-                             "integral prior: give integral_prior_gain > 0 as well")
+        set_("residual_authority",
+             check_residual_authority(self.residual_authority, self.integral_prior_gain))
         set_("reward_window", check_choice("reward_window", self.reward_window, REWARD_WINDOWS))
         set_("reward_baseline", check_choice("reward_baseline", self.reward_baseline, REWARD_BASELINES))
 

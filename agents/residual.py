@@ -95,6 +95,17 @@ def c1_command_scale(scenario: Scenario, seed: int = 12345, base: str = "C1") ->
     return float(max(u.mean(), 1e-3))
 
 
+def check_residual_authority(value: float, integral_prior_gain: float) -> float:
+    """``residual_authority`` as a float in (0, 1]; a value other than 1 needs the integral prior
+    (without one it would only rescale the channel, which ref_amplitude / authority_factor do)."""
+    s = check_range("residual_authority", value, 0.0, 1.0, low_open=True)
+    if s != 1.0 and integral_prior_gain == 0.0:
+        raise ValueError(f"residual_authority = {value!r} bounds the residual on the integral prior: give "
+                         "integral_prior_gain > 0 as well (without one, scale the channel by "
+                         "ref_amplitude or authority_factor)")
+    return s
+
+
 class ResidualEnv(gym.Wrapper):
     """C1 + a learned residual on HydroServo-v0 (see the module docstring for the channels)."""
 
@@ -147,13 +158,7 @@ class ResidualEnv(gym.Wrapper):
         if self.integral_prior_gain > 0.0 and self.error_mean_s == 0.0:
             raise ValueError(f"integral_prior_gain = {integral_prior_gain!r} acts on the error-history "
                              "feature: give error_mean_s > 0 as well")
-        self.residual_authority = check_range("residual_authority", residual_authority, 0.0, 1.0,
-                                              low_open=True)
-        if self.residual_authority != 1.0 and self.integral_prior_gain == 0.0:
-            # without a prior it would only rescale the channel: ref_amplitude / authority_factor do that
-            raise ValueError(f"residual_authority = {residual_authority!r} bounds the residual on the "
-                             "integral prior: give integral_prior_gain > 0 as well (without one, scale "
-                             "the channel by ref_amplitude or authority_factor)")
+        self.residual_authority = check_residual_authority(residual_authority, self.integral_prior_gain)
         self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
         self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
         if self.reward_baseline == "base" and self.channel == "none":
