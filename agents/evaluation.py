@@ -138,14 +138,18 @@ class RunEvaluator:
     For each scenario the run's environment is rebuilt from its ``config.json``: its channel, base
     controller, observation layout, agent period and the voltage authority [V] and reference
     amplitude [m] it recorded (not measured again on the new scenario). A scenario the run cannot
-    serve (:func:`check_servable`) raises ValueError.
+    serve (:func:`check_servable`) raises ValueError. ``model_file`` (inside the run folder) picks
+    the model; by default it is the run's agent: ``selected_model.zip`` where the run chose a
+    checkpoint (agents.selection), else its final ``model.zip``.
     """
 
-    def __init__(self, run_dir: str | os.PathLike) -> None:
+    def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None) -> None:
+        from agents.selection import run_model_file
         from agents.training import load_run
 
         self.run_dir = Path(run_dir)
-        self.model, self.config = load_run(self.run_dir)
+        self.model_file = run_model_file(self.run_dir) if model_file is None else model_file
+        self.model, self.config = load_run(self.run_dir, model_file=self.model_file)
         cfg = self.config
         if cfg.family is not None:
             from hydro_env.families import get_family
@@ -193,8 +197,9 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
     return out
 
 
-def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int]
-                 ) -> list[dict[str, Any]]:
-    """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`):
-    per-seed metrics with at least ``Az``, ``Mz``, ``violated`` and ``ended_early``."""
-    return RunEvaluator(run_dir).evaluate(scenario, seeds)
+def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int],
+                 model_file: str | None = None) -> list[dict[str, Any]]:
+    """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`; its
+    agent by default, or ``model_file``): per-seed metrics with at least ``Az``, ``Mz``,
+    ``violated`` and ``ended_early``."""
+    return RunEvaluator(run_dir, model_file).evaluate(scenario, seeds)

@@ -3,10 +3,14 @@
 A run folder belongs to one run. It holds ``config.json`` (the run's configuration, with the
 hyperparameters its model holds and the run's identity hash), ``monitor.csv`` (SB3's Monitor),
 ``checkpoints/`` (model, replay buffer and a record every ``checkpoint_every`` steps, each written
-atomically), ``model.zip`` and optional TensorBoard logs (``tb/``). The rules:
+atomically), ``model.zip``, optional TensorBoard logs (``tb/``) and, with ``snapshots=True``, the
+model at every checkpoint in ``snapshots/model_<step>.zip`` (the candidates of
+agents.selection). The rules:
 
 - a fresh run refuses a folder that holds another run's files, unless ``overwrite`` (which deletes
   those files first: config.json, model.zip, monitor.csv, checkpoints/, tb/; nothing else);
+- a fresh run or one resumed from step N deletes the snapshots after N: they belong to a training
+  that is replayed;
 - a checkpoint counts once its record ``checkpoint_<step>.json`` exists (written last), which holds
   the run's identity (config hash, seed), the step and the length of ``monitor.csv`` at that step;
   ``resume`` accepts only checkpoints of this identity, rolls ``monitor.csv`` back to the recorded
@@ -53,7 +57,9 @@ from hydro_env.validation import check_choice
 
 CONFIG_FORMAT = 2           # config.json without "format" is format 1 (converted on read)
 SEED_MAX = 2**32 - 1        # numpy's seeds are unsigned 32-bit integers
-RUN_ENTRIES = ("config.json", "model.zip", "monitor.csv", "checkpoints", "tb")
+SNAPSHOT_DIR = "snapshots"
+RUN_ENTRIES = ("config.json", "model.zip", "monitor.csv", "checkpoints", "tb", SNAPSHOT_DIR,
+               "selection.json", "selected_model.zip")
 
 
 class RunFileError(ValueError):
@@ -349,17 +355,23 @@ def _check_model_matches(model: SAC, config: RunConfig, path: Path) -> None:
 
 
 def load_run(run_dir: str | os.PathLike, env: ResidualEnv | None = None, *, scenario: str | None = None,
-             allow_scenario_mismatch: bool = False) -> tuple[SAC, RunConfig]:
-    """The run's final model and configuration. With ``env``, the model is attached to it after the
-    checks of ``check_compatible`` (scenario always included unless ``allow_scenario_mismatch``);
-    without, to a new environment built from the run's configuration."""
+             allow_scenario_mismatch: bool = False, model_file: str = "model.zip") -> tuple[SAC, RunConfig]:
+    """The run's final model (or ``model_file``, a path inside the run folder: a snapshot, or the
+    selected model of agents.selection) and configuration. With ``env``, the model is attached to
+    it after the checks of ``check_compatible`` (scenario always included unless
+    ``allow_scenario_mismatch``); without, to a new environment built from the run's
+    configuration. A model of another run is refused (its recorded identity)."""
     run_dir = Path(run_dir)
+    path = run_dir / model_file
+    if Path(model_file).is_absolute() or ".." in Path(model_file).parts:
+        raise ValueError(f"model_file = {model_file!r}: allowed a path inside the run folder")
     config = RunConfig.read(run_dir / "config.json")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist")
     if env is None:
         env = make_training_env(config.agent, config.scenario, config.hyperparameters,
                                 config.scenario_overrides, family=config.family)
     check_compatible(config, env, scenario, allow_scenario_mismatch=allow_scenario_mismatch)
-    path = run_dir / "model.zip"
     model = _load_model(AGENT_KINDS[config.agent], config.hyperparameters.algo, path, env=env)
     _check_model_matches(model, config, path)
     return model, config
@@ -379,10 +391,24 @@ def save_model_atomic(model: SAC, path: Path) -> None:
 
 
 _CKPT = re.compile(r"(model|buffer|checkpoint)_(\d+)\.(zip|pkl|json)")
+_SNAPSHOT = re.compile(r"model_(\d+)\.zip")
 
 
 def _checkpoint_files(directory: Path) -> list[Path]:
     return [f for f in directory.glob("*_*.*") if _CKPT.fullmatch(f.name)] if directory.is_dir() else []
+
+
+def snapshot_files(run_dir: str | os.PathLike) -> list[tuple[int, Path]]:
+    """(step, file) of the models a run kept at its checkpoints (``snapshots/``), by step."""
+    d = Path(run_dir) / SNAPSHOT_DIR
+    found = [(int(m.group(1)), f) for f in d.glob("model_*.zip") if (m := _SNAPSHOT.fullmatch(f.name))]
+    return sorted(found)
+
+
+def _drop_snapshots_after(run_dir: Path, step: int) -> None:
+    for n, f in snapshot_files(run_dir):
+        if n > step:
+            f.unlink()
 
 
 class AtomicCheckpoint(BaseCallback):
@@ -394,9 +420,10 @@ class AtomicCheckpoint(BaseCallback):
     """
 
     def __init__(self, directory: Path, every: int, identity: dict[str, Any], monitor: Monitor,
-                 monitor_path: Path) -> None:
+                 monitor_path: Path, snapshot_dir: Path | None = None) -> None:
         super().__init__()
         self.directory = Path(directory)
+        self.snapshot_dir = None if snapshot_dir is None else Path(snapshot_dir)
         self.every = int(every)
         self.identity = dict(identity)
         self.monitor = monitor
@@ -421,6 +448,10 @@ class AtomicCheckpoint(BaseCallback):
             # the Monitor flushes each episode's row: the file's length is the log up to step n
             record = {**self.identity, "step": n, "monitor_bytes": os.path.getsize(self.monitor_path),
                       "monitor_t_start": self.monitor.t_start}
+            if self.snapshot_dir is not None:  # before the record: a counted checkpoint has its snapshot
+                self.snapshot_dir.mkdir(parents=True, exist_ok=True)
+                src = self.directory / f"model_{n}.zip"
+                atomic_write(self.snapshot_dir / f"model_{n}.zip", lambda tmp: shutil.copyfile(src, tmp))
             atomic_write_json(self.directory / f"checkpoint_{n}.json", record)
             keep = {f"buffer_{n}.pkl", f"model_{n}.zip", f"checkpoint_{n}.json"}
             for old in _checkpoint_files(self.directory):  # keep the newest checkpoint only
@@ -486,7 +517,7 @@ def remove_stale_temporaries(out: Path) -> list[Path]:
     """Temporary files of an interrupted atomic write (``.NAME.XXXX.tmp``, or ``.tmp.zip`` where SB3
     added its suffix) in the run folder and its checkpoints."""
     stale = []
-    for d in (out, out / "checkpoints"):
+    for d in (out, out / "checkpoints", out / SNAPSHOT_DIR):
         if d.is_dir():
             stale += [f for f in d.iterdir() if f.is_file() and f.name.startswith(".")
                       and (f.name.endswith(".tmp") or f.name.endswith(".tmp.zip"))]
@@ -529,13 +560,15 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
           progress_bar: bool = True, stop_at: int | None = None,
           scenario_overrides: dict[str, Any] | None = None, config: SACConfig | None = None,
           overwrite: bool = False, family: str | None = None,
-          curriculum: WideningCurriculum | None = None) -> SAC:
+          curriculum: WideningCurriculum | None = None, snapshots: bool = False) -> SAC:
     """Train one agent into the run folder ``out`` (see the module docstring for the folder's
     rules); ``config`` defaults to the agent's defaults. With ``family`` (a name of
     hydro_env.families.FAMILY_NAMES) every episode draws a new scenario (domain randomisation) and
     ``scenario`` must be the family's base scenario or None. ``stop_at`` ends early (as an
     interruption would), for resume tests. ``curriculum`` (with ``family`` only) widens the family
-    from near its nominal scenario to the whole of it over training (hydro_env.curriculum)."""
+    from near its nominal scenario to the whole of it over training (hydro_env.curriculum).
+    ``snapshots`` keeps the model of every checkpoint in ``snapshots/`` (agents.selection chooses
+    among them); it does not change the training, so it is not part of the run's identity."""
     kind = agent_kind(agent)
     if curriculum is not None and family is None:
         raise ValueError("curriculum widens a family's ranges: it needs family = NAME")
@@ -612,6 +645,7 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
         if foreign:
             warnings.warn(f"resume: deleted {len(foreign)} checkpoint file(s) of another run or older "
                           f"than the one resumed, in {ckpt_dir}", stacklevel=2)
+    _drop_snapshots_after(out, 0 if found is None else found[0])
     monitored: Monitor | None = None
     try:
         if found is not None:
@@ -637,8 +671,9 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
         model.run_identity = identity  # saved with every checkpoint and the final model
         done = model.num_timesteps
         if target > done:
-            callbacks: list[BaseCallback] = [AtomicCheckpoint(ckpt_dir, checkpoint_every, identity, monitored,
-                                                              monitor_path)]
+            callbacks: list[BaseCallback] = [AtomicCheckpoint(
+                ckpt_dir, checkpoint_every, identity, monitored, monitor_path,
+                snapshot_dir=out / SNAPSHOT_DIR if snapshots else None)]
             if curriculum is not None:  # the width of this step before learn's first reset
                 widen = CurriculumCallback(env, family, curriculum)
                 widen.apply(done)

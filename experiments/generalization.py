@@ -78,13 +78,16 @@ GOAL_WIN_RATE = 0.9
 class LearnedGroup:
     """Training runs of one agent: ``seeds`` training seeds 0..seeds-1, on ``base`` (None: the
     benchmark's base; ignored by pure SAC), optionally with a widening ``curriculum`` over the
-    family (``{"start_width", "ramp_steps", "stages"}``, hydro_env.curriculum)."""
+    family (``{"start_width", "ramp_steps", "stages"}``, hydro_env.curriculum) and a checkpoint
+    ``select``ion on held-out family draws (``{"draws", "seed0", "from_step"}``,
+    agents.selection): the suites then judge the selected model, not the last one."""
 
     name: str
     agent: str
     seeds: int
     base: str | None = None
     curriculum: dict[str, Any] | None = None
+    select: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         check_choice(f"learned group {self.name!r} agent", self.agent, AGENT_KINDS)
@@ -97,6 +100,12 @@ class LearnedGroup:
             from hydro_env.curriculum import WideningCurriculum
 
             object.__setattr__(self, "curriculum", WideningCurriculum.from_dict(self.curriculum).to_dict())
+        if self.select is not None:
+            from agents.selection import CheckpointSelection
+
+            if not isinstance(self.select, dict):
+                raise TypeError(f"learned group {self.name!r}: select must be an object, got {self.select!r}")
+            object.__setattr__(self, "select", CheckpointSelection.from_dict(self.select).to_dict())
         if not self.name or "/" in self.name:
             raise ValueError(f"learned group name {self.name!r} must be non-empty without '/'")
 
@@ -205,7 +214,8 @@ class GeneralizationConfig:
         return {"family": self.family, "base": self.base, "timesteps": self.timesteps,
                 "checkpoint_every": self.checkpoint_every,
                 "learned": [{"name": g.name, "agent": g.agent, "seeds": g.seeds, "base": g.base,
-                             **({} if g.curriculum is None else {"curriculum": g.curriculum})}
+                             **({} if g.curriculum is None else {"curriculum": g.curriculum}),
+                             **({} if g.select is None else {"select": g.select})}
                             for g in self.learned],
                 "hyperparameters": {g.name: self.agent_hyperparameters(g) for g in self.learned},
                 "scripted": list(self.scripted), "suites": list(self.suites),
@@ -234,6 +244,7 @@ def make_jobs(cfg: GeneralizationConfig, out: Path) -> list[dict[str, Any]]:
         jobs.append({"kind": "learned", "group": g.name, "agent": g.agent, "seed": seed, "dir": str(d),
                      "path": str(d / JOB_RESULT), "config": cfg.agent_hyperparameters(g),
                      "family": cfg.family, "timesteps": cfg.timesteps, "curriculum": g.curriculum,
+                     "select": g.select,
                      "checkpoint_every": cfg.checkpoint_every, **common})
     jobs += [{"kind": "ilc", "scenario": s, "base": cfg.base, "iterations": max(cfg.ilc_iterations),
               "overrides": cfg.fixed_overrides, "path": str(out / "ilc" / f"{s}.json")}
@@ -274,7 +285,8 @@ def _ilc_job(job: dict[str, Any]) -> dict[str, Any]:
 
 def _learned_job(job: dict[str, Any]) -> dict[str, Any]:
     from agents.evaluation import RunEvaluator
-    from agents.training import train
+    from agents.selection import FINAL_MODEL, SELECTED_MODEL, CheckpointSelection, select_checkpoint
+    from agents.training import SNAPSHOT_DIR, train
     from experiments.evaluate import condition_result
     from hydro_env.curriculum import WideningCurriculum
     from hydro_env.scenarios import make_scenario
@@ -282,14 +294,21 @@ def _learned_job(job: dict[str, Any]) -> dict[str, Any]:
     d = Path(job["dir"])
     config = AGENT_KINDS[job["agent"]].config_class.from_dict(job["config"])
     curriculum = None if job.get("curriculum") is None else WideningCurriculum.from_dict(job["curriculum"])
+    select = None if job.get("select") is None else CheckpointSelection.from_dict(job["select"])
     t0 = time.perf_counter()
     train(job["agent"], None, job["timesteps"], job["seed"], d, resume=(d / "config.json").exists(),
           checkpoint_every=job["checkpoint_every"], progress_bar=False, config=config,
-          family=job["family"], curriculum=curriculum)
+          family=job["family"], curriculum=curriculum, snapshots=select is not None)
     train_s = time.perf_counter() - t0
     shutil.rmtree(d / "checkpoints", ignore_errors=True)  # the replay buffer is not committed
+    selection = None
+    if select is not None:
+        t0 = time.perf_counter()
+        record = select_checkpoint(d, select)
+        selection = {"chosen_step": record["chosen_step"], "select_s": time.perf_counter() - t0}
+        shutil.rmtree(d / SNAPSHOT_DIR, ignore_errors=True)  # the chosen one is selected_model.zip
     t0 = time.perf_counter()
-    run = RunEvaluator(d)
+    run = RunEvaluator(d, FINAL_MODEL if select is None else SELECTED_MODEL)  # explicit: no stale record
     suites = {}
     for suite in job["suites"]:
         scs, conds = _suite_conditions(suite, job["suite_limit"])
@@ -300,7 +319,8 @@ def _learned_job(job: dict[str, Any]) -> dict[str, Any]:
         sc = make_scenario(s, **job["fixed_overrides"])
         fixed[s] = [condition_result(m, sc) for m in run.evaluate(sc, job["eval_seeds"])]
     return {"group": job["group"], "agent": job["agent"], "seed": job["seed"], "train_s": train_s,
-            "eval_s": time.perf_counter() - t0, "suites": suites, "fixed": fixed}
+            "eval_s": time.perf_counter() - t0, "suites": suites, "fixed": fixed,
+            **({} if selection is None else {"selection": selection})}
 
 
 JOB_KINDS = {"scripted": _scripted_job, "ilc": _ilc_job, "learned": _learned_job}
@@ -370,6 +390,10 @@ def summarize(cfg: GeneralizationConfig, res: dict[str, Any], meta: dict[str, An
                                "complete": not res["missing"], "missing_jobs": res["missing"]}
     for g in cfg.learned:
         summary["runs"][g.name] = [f"runs/{g.slug}/seed{s}" for s in sorted(learned.get(g.name, {}))]
+        chosen = {str(s): r["selection"]["chosen_step"] for s, r in sorted(learned.get(g.name, {}).items())
+                  if "selection" in r}
+        if chosen:  # the step of the model the suites judged, per training seed
+            summary.setdefault("selected_steps", {})[g.name] = chosen
     for suite in cfg.suites:
         if base not in scripted:
             break
@@ -486,6 +510,10 @@ def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
         else:
             lines += ["", "No learned agent left the bounds on a condition where its base did not."]
         lines.append("")
+    for n, steps in summary.get("selected_steps", {}).items():
+        at = ", ".join(f"{v} (seed {k})" for k, v in steps.items())
+        lines += [f"{n}: the model judged is the checkpoint chosen on held-out family draws "
+                  f"(agents.selection), at agent steps {at}.", ""]
     g = summary.get("goals")
     if g:
         ok = lambda b: "met" if b else "**not met**"  # noqa: E731

@@ -273,6 +273,9 @@ def test_tiny_benchmark_resumes_only_missing_jobs(tiny_benchmark: tuple[Path, Pa
     ({"scripted": ["PID"]}, "must include the base"),
     ({"suites": ["nope"]}, "suite"),
     ({"learned": [{"name": "x", "agent": "sac", "seeds": 0}]}, "seeds = 0"),
+    ({"learned": [{"name": "x", "agent": "sac", "seeds": 1, "select": {"draws": 0}}]}, "draws = 0"),
+    ({"learned": [{"name": "x", "agent": "sac", "seeds": 1, "select": {"draw": 5}}]},
+     r"unknown entries \['draw'\]"),
     ({"hyperparameters": {"sac": {"gamma": 2.0}}}, "gamma"),
     ({"extra": 1}, "unknown entries"),
 ])
