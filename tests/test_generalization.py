@@ -286,7 +286,7 @@ def test_bad_configuration_is_refused(change: dict, match: str) -> None:
         GeneralizationConfig.from_dict({**TINY, **change})
 
 
-@pytest.mark.parametrize("results", ["generalization", "generalization-error-mean"])
+@pytest.mark.parametrize("results", ["generalization-30k", "generalization-error-mean"])
 def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     """The committed benchmark's best residual, seed 0, on one envelope-v0 condition: evaluate_run
     gives the committed Az (the issue's check that the results are the models'); the second run is
@@ -294,7 +294,7 @@ def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     from agents.evaluation import evaluate_run
     from hydro_env.suites import load
 
-    if results != "generalization":
+    if results != "generalization-30k":
         pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
     root = Path(__file__).resolve().parents[1] / "results" / results
     summary = json.loads((root / "summary.json").read_text())
