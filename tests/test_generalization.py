@@ -197,7 +197,8 @@ def test_evaluate_run_serves_any_scenario_of_the_same_scales(family_run: Path) -
 
 # ----------------------------------------------------------------------------- the benchmark
 TINY = {"family": "envelope-random", "base": "C1-AW", "timesteps": 150, "checkpoint_every": 100,
-        "learned": [{"name": "SAC-residual-ref", "agent": "sac-residual-ref", "seeds": 1}],
+        "learned": [{"name": "SAC-residual-ref", "agent": "sac-residual-ref", "seeds": 1,
+                     "select": {"draws": 1, "from_step": 0}}],
         "hyperparameters": {"sac-residual-ref": {"learning_starts": 50, "actor_delay": 50}},
         "scripted": ["C1-AW", "PID"], "suites": ["envelope-v0"], "suite_limit": 2,
         "fixed_trajectory": {"scenarios": ["example3"], "eval_seeds": 1,
@@ -236,6 +237,31 @@ def test_tiny_benchmark_writes_the_summary_schema(tiny_benchmark: tuple[Path, Pa
               "runs/SAC-residual-ref/seed0/model.zip", "runs/SAC-residual-ref/seed0/monitor.csv"):
         assert (out / f).is_file(), f
     assert not (out / "runs/SAC-residual-ref/seed0/checkpoints").exists()
+    # the group chose its checkpoint: the suites judged the selected model, the snapshots are gone
+    run = out / "runs/SAC-residual-ref/seed0"
+    record = json.loads((run / "selection.json").read_text())
+    assert sorted(record["candidates"], key=int) == ["100", "150"]
+    assert summary["selected_steps"] == {"SAC-residual-ref": {"0": record["chosen_step"]}}
+    assert (run / "selected_model.zip").is_file() and not (run / "snapshots").exists()
+
+
+def test_selection_effect_replays_the_last_model_beside_the_selected_one(
+        tiny_benchmark: tuple[Path, Path, dict]) -> None:
+    from agents.evaluation import evaluate_run
+    from experiments.selection_effect import main
+    from hydro_env.suites import load
+
+    _, out, summary = tiny_benchmark
+    (r,) = main(["--benchmark", str(out)])["groups"]["SAC-residual-ref"]["per_seed"]
+    rows = summary["suites"]["envelope-v0"]["conditions"]
+    last = [evaluate_run(out / r["run"], sc, [c["seed"]], model_file="model.zip")[0]["Az"]
+            for sc, c in zip(load("envelope-v0"), rows)]
+    assert r["suites"]["envelope-v0"]["last_Az"] == last
+    selected = np.array([c["Az"]["SAC-residual-ref"][0] for c in rows])
+    base = np.array([c["Az"]["C1-AW"] for c in rows])
+    assert r["suites"]["envelope-v0"]["selected"]["win_rate"] == np.mean(selected < base)
+    assert r["suites"]["envelope-v0"]["last"]["median_vs_base"] == pytest.approx(
+        np.median(last) / np.median(base) - 1.0, rel=1e-12)
 
 
 @pytest.mark.costly(6)
