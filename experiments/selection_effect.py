@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from experiments.cli import out_file_arg
 from hydro_env.atomic import atomic_write_json
 
 
@@ -76,10 +77,8 @@ def group_effect(bench: Path, summary: dict[str, Any], group: str) -> dict[str, 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--benchmark", required=True, type=Path, help="a generalisation benchmark's folder")
-    ap.add_argument("--out", type=Path, default=None, help="also write the figures to this JSON file")
+    ap.add_argument("--out", type=out_file_arg, default=None, help="also write the figures to this JSON file")
     a = ap.parse_args(argv)
-    if a.out is not None and a.out.is_dir():
-        ap.error(f"--out = {str(a.out)!r} is a folder; give the JSON file to write")
     try:
         summary = json.loads((a.benchmark / "summary.json").read_text())
     except FileNotFoundError:
