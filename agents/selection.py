@@ -29,10 +29,16 @@ from typing import Any
 import numpy as np
 
 from agents.hyperparams import check_int
+from agents.training import (
+    SELECTED_MODEL,
+    SELECTION_FILE,
+    SNAPSHOT_DIR,
+    RunConfig,
+    RunFileError,
+    snapshot_files,
+)
 from hydro_env.atomic import atomic_write, atomic_write_json
 
-SELECTION_FILE = "selection.json"
-SELECTED_MODEL = "selected_model.zip"
 FINAL_MODEL = "model.zip"
 # the suites' seeds start at 9,000,000 and training seeds are below 100: validation stays between
 SEED0_RANGE = (1_000, 8_000_000)
@@ -83,8 +89,6 @@ def validation_scenarios(family: str, selection: CheckpointSelection) -> list[An
 def candidates(run_dir: str | os.PathLike, selection: CheckpointSelection, timesteps: int
                ) -> list[tuple[int, str]]:
     """(step, model file inside the run folder) of every candidate, by step; the final model last."""
-    from agents.training import SNAPSHOT_DIR, snapshot_files
-
     kept = [(n, f"{SNAPSHOT_DIR}/{f.name}") for n, f in snapshot_files(run_dir)
             if selection.from_step <= n < timesteps]
     return kept + [(timesteps, FINAL_MODEL)]
@@ -124,8 +128,6 @@ def read_selection(run_dir: str | os.PathLike) -> dict[str, Any] | None:
     try:
         return json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as e:
-        from agents.training import RunFileError
-
         raise RunFileError(f"{p}: damaged selection record, not valid JSON ({e})") from None
 
 
@@ -134,13 +136,15 @@ def select_checkpoint(run_dir: str | os.PathLike, selection: CheckpointSelection
     and ``selection.json``; return the record. A run that already holds a record of this rule
     (and its model) returns it without playing again."""
     from agents.evaluation import RunEvaluator
-    from agents.training import RunConfig
 
     run_dir = Path(run_dir)
-    done = read_selection(run_dir)
-    if done is not None and done.get("rule") == selection.to_dict() and (run_dir / SELECTED_MODEL).is_file():
-        return done
     config = RunConfig.read(run_dir / "config.json")
+    done = read_selection(run_dir)
+    # train() deletes the record when the run trains further; a record without its budget is older
+    if (done is not None and done.get("rule") == selection.to_dict()
+            and done.get("timesteps", config.timesteps) == config.timesteps
+            and (run_dir / SELECTED_MODEL).is_file()):
+        return done
     if config.family is None:
         raise ValueError(f"run {str(run_dir)!r} was not trained on a family: there are no held-out draws "
                          "of its training distribution to choose on")
@@ -156,7 +160,8 @@ def select_checkpoint(run_dir: str | os.PathLike, selection: CheckpointSelection
             reference = _play(run, scenarios, selection.seeds, zero=True)
         figures[str(step)] = {"file": file, **_play(run, scenarios, selection.seeds)}
     best = min(figures, key=lambda k: (figures[k]["violations"], figures[k]["geo_mean_Az"]))
-    record = {"rule": selection.to_dict(), "family": config.family, "seeds": selection.seeds,
+    record = {"rule": selection.to_dict(), "family": config.family, "timesteps": config.timesteps,
+              "seeds": selection.seeds,
               "criterion": "fewest violations, then the lowest geometric mean of Az over the draws",
               "chosen_step": int(best), "chosen_file": figures[best]["file"], "candidates": figures,
               "zero_action": reference}

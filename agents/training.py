@@ -10,7 +10,8 @@ agents.selection). The rules:
 - a fresh run refuses a folder that holds another run's files, unless ``overwrite`` (which deletes
   those files first: config.json, model.zip, monitor.csv, checkpoints/, tb/; nothing else);
 - a fresh run or one resumed from step N deletes the snapshots after N: they belong to a training
-  that is replayed;
+  that is replayed; a run that trains further deletes its checkpoint selection (it chose among
+  the models of a shorter run);
 - a checkpoint counts once its record ``checkpoint_<step>.json`` exists (written last), which holds
   the run's identity (config hash, seed), the step and the length of ``monitor.csv`` at that step;
   ``resume`` accepts only checkpoints of this identity, rolls ``monitor.csv`` back to the recorded
@@ -58,8 +59,10 @@ from hydro_env.validation import check_choice
 CONFIG_FORMAT = 2           # config.json without "format" is format 1 (converted on read)
 SEED_MAX = 2**32 - 1        # numpy's seeds are unsigned 32-bit integers
 SNAPSHOT_DIR = "snapshots"
+SELECTION_FILE = "selection.json"       # agents.selection's record and the model it chose
+SELECTED_MODEL = "selected_model.zip"
 RUN_ENTRIES = ("config.json", "model.zip", "monitor.csv", "checkpoints", "tb", SNAPSHOT_DIR,
-               "selection.json", "selected_model.zip")
+               SELECTION_FILE, SELECTED_MODEL)
 
 
 class RunFileError(ValueError):
@@ -671,6 +674,8 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
         model.run_identity = identity  # saved with every checkpoint and the final model
         done = model.num_timesteps
         if target > done:
+            for name in (SELECTION_FILE, SELECTED_MODEL):
+                (out / name).unlink(missing_ok=True)
             callbacks: list[BaseCallback] = [AtomicCheckpoint(
                 ckpt_dir, checkpoint_every, identity, monitored, monitor_path,
                 snapshot_dir=out / SNAPSHOT_DIR if snapshots else None)]

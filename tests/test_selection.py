@@ -134,3 +134,16 @@ def test_a_run_off_any_family_has_nothing_to_choose_on(tmp_path) -> None:
           scenario_overrides={"duration": 1.0, "steady_window": (0.5, 1.0)})
     with pytest.raises(ValueError, match="not trained on a family"):
         select_checkpoint(out, CheckpointSelection(draws=1))
+
+
+def test_training_further_drops_the_selection_of_the_shorter_run(tmp_path) -> None:
+    from agents.training import SELECTION_FILE
+
+    out = tmp_path / "run"
+    _train(out, steps=200, snapshots=True)
+    rule = CheckpointSelection(draws=1, from_step=0)
+    assert sorted(select_checkpoint(out, rule)["candidates"], key=int) == ["100", "200"]
+    _train(out, steps=300, snapshots=True, resume=True)  # the budget grows: the choice is void
+    assert not (out / SELECTION_FILE).exists() and not (out / SELECTED_MODEL).exists()
+    record = select_checkpoint(out, rule)
+    assert sorted(record["candidates"], key=int) == ["100", "200", "300"] and record["timesteps"] == 300
