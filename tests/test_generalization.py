@@ -312,11 +312,13 @@ def test_bad_configuration_is_refused(change: dict, match: str) -> None:
         GeneralizationConfig.from_dict({**TINY, **change})
 
 
-@pytest.mark.parametrize("results", ["generalization-30k", "generalization-error-mean"])
+@pytest.mark.parametrize("results", ["generalization", "generalization-30k", "generalization-error-mean"])
 def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     """The committed benchmark's best residual, seed 0, on one envelope-v0 condition: evaluate_run
-    gives the committed Az (the issue's check that the results are the models'); the second run is
-    an SBX model with the error-history feature, rebuilt from what its config records."""
+    gives the committed Az (the issue's check that the results are the models'). The main
+    benchmark's is an SBX model on the integral loop whose run chose its checkpoint (evaluate_run
+    loads the selected model); the 30,000-step one a torch model; the third an SBX model with the
+    error-history feature, rebuilt from what its config records."""
     from agents.evaluation import evaluate_run
     from hydro_env.suites import load
 
@@ -333,6 +335,12 @@ def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     # one machine gives it bit for bit; another CPU may round torch's matrix products differently
     assert m["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9)
     assert int(m["violated"]) <= row["violated"][name]
+    effect = root / "selection_effect.json"
+    if effect.is_file():  # the run's last model is another one, replayed by experiments.selection_effect
+        (seed0, *_) = json.loads(effect.read_text())["groups"][name]["per_seed"]
+        (last,) = evaluate_run(run, load("envelope-v0")[i], [row["seed"]], model_file="model.zip")
+        assert last["Az"] == pytest.approx(seed0["suites"]["envelope-v0"]["last_Az"][i], rel=1e-9)
+        assert last["Az"] != m["Az"]
 
 
 def test_policy_slope_of_a_committed_run_matches_a_finite_difference_by_hand() -> None:
