@@ -30,6 +30,7 @@ import numpy as np
 
 from agents.hyperparams import check_int
 from agents.training import (
+    FINAL_MODEL,
     SELECTED_MODEL,
     SELECTION_FILE,
     SNAPSHOT_DIR,
@@ -39,7 +40,6 @@ from agents.training import (
 )
 from hydro_env.atomic import atomic_write, atomic_write_json
 
-FINAL_MODEL = "model.zip"
 # the suites' seeds start at 9,000,000 and training seeds are below 100: validation stays between
 SEED0_RANGE = (1_000, 8_000_000)
 
@@ -54,12 +54,12 @@ class CheckpointSelection:
     from_step: int = 0
 
     def __post_init__(self) -> None:
-        check_int("selection draws", self.draws, 1, 10_000)
-        check_int("selection seed0", self.seed0, *SEED0_RANGE)
+        check_int("draws", self.draws, 1, 10_000)
+        check_int("seed0", self.seed0, *SEED0_RANGE)
         if self.seed0 + self.draws > SEED0_RANGE[1]:
-            raise ValueError(f"selection seed0 + draws = {self.seed0 + self.draws} reaches the suites' "
-                             f"seeds; allowed at most {SEED0_RANGE[1]}")
-        check_int("selection from_step", self.from_step, 0)
+            raise ValueError(f"seed0 + draws = {self.seed0 + self.draws} reaches the suites' seeds; "
+                             f"allowed at most {SEED0_RANGE[1]}")
+        check_int("from_step", self.from_step, 0)
 
     def to_dict(self) -> dict[str, int]:
         return dataclasses.asdict(self)

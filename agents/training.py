@@ -58,10 +58,11 @@ from hydro_env.validation import check_choice
 
 CONFIG_FORMAT = 2           # config.json without "format" is format 1 (converted on read)
 SEED_MAX = 2**32 - 1        # numpy's seeds are unsigned 32-bit integers
+FINAL_MODEL = "model.zip"
 SNAPSHOT_DIR = "snapshots"
 SELECTION_FILE = "selection.json"       # agents.selection's record and the model it chose
 SELECTED_MODEL = "selected_model.zip"
-RUN_ENTRIES = ("config.json", "model.zip", "monitor.csv", "checkpoints", "tb", SNAPSHOT_DIR,
+RUN_ENTRIES = ("config.json", FINAL_MODEL, "monitor.csv", "checkpoints", "tb", SNAPSHOT_DIR,
                SELECTION_FILE, SELECTED_MODEL)
 
 
@@ -358,7 +359,7 @@ def _check_model_matches(model: SAC, config: RunConfig, path: Path) -> None:
 
 
 def load_run(run_dir: str | os.PathLike, env: ResidualEnv | None = None, *, scenario: str | None = None,
-             allow_scenario_mismatch: bool = False, model_file: str = "model.zip") -> tuple[SAC, RunConfig]:
+             allow_scenario_mismatch: bool = False, model_file: str = FINAL_MODEL) -> tuple[SAC, RunConfig]:
     """The run's final model (or ``model_file``, a path inside the run folder: a snapshot, or the
     selected model of agents.selection) and configuration. With ``env``, the model is attached to
     it after the checks of ``check_compatible`` (scenario always included unless
@@ -626,7 +627,7 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
     for f in remove_stale_temporaries(out):
         warnings.warn(f"removed {f}, left by an interrupted write", stacklevel=2)
     target = timesteps if stop_at is None else min(stop_at, timesteps)
-    final = out / "model.zip"
+    final = out / FINAL_MODEL
     tb = str(out / "tb") if tensorboard else None
     ckpt_dir = out / "checkpoints"
     monitor_path = out / "monitor.csv"

@@ -139,7 +139,7 @@ def test_generalisation_groups_carry_their_curriculum_to_the_training_job(tmp_pa
     assert len(jobs) == 5 and all(j["curriculum"] == group.curriculum for j in jobs)
     assert cfg.spec()["learned"][0]["curriculum"] == group.curriculum
     # a group without one keeps the spec of the committed benchmarks (no "curriculum" entry)
-    plain = GeneralizationConfig.read(DEFAULT_CONFIG)
+    plain = GeneralizationConfig.read(Path(DEFAULT_CONFIG).with_name("generalization-30k.json"))
     assert all("curriculum" not in g for g in plain.spec()["learned"])
     with pytest.raises(ValueError, match=r"start_width = 2 is outside the allowed range \[0, 1\]"):
         LearnedGroup("x", "sac-residual-ref", 1, curriculum={"start_width": 2, "ramp_steps": 10})
