@@ -21,7 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from agents.residual import BASES, REWARD_BASELINES, REWARD_WINDOWS, check_residual_authority
+from agents.residual import (
+    ACTION_PENALTY_MAX,
+    BASES,
+    REWARD_BASELINES,
+    REWARD_WINDOWS,
+    check_residual_authority,
+)
 from hydro_env.observation import OBSERVATION_LAYOUTS
 from hydro_env.validation import check_choice, check_keywords
 
@@ -112,6 +118,8 @@ class SACConfig:
     # reward on a shadow plant with the same draw and noise (the improvement over the base)
     reward_window: str = "episode"
     reward_baseline: str = "none"
+    # minus this times |a| per agent step in the training reward (ResidualEnv, ``action_penalty``)
+    action_penalty: float = 0.0
     # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, 2.5-3.4 times the training steps/s
     # on CPU; docs/backends.md)
     algo: str = "sb3"
@@ -153,6 +161,7 @@ class SACConfig:
              check_residual_authority(self.residual_authority, self.integral_prior_gain))
         set_("reward_window", check_choice("reward_window", self.reward_window, REWARD_WINDOWS))
         set_("reward_baseline", check_choice("reward_baseline", self.reward_baseline, REWARD_BASELINES))
+        set_("action_penalty", check_real("action_penalty", self.action_penalty, 0.0, ACTION_PENALTY_MAX))
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """The keywords of SB3's SAC constructor, each given explicitly."""
@@ -218,7 +227,7 @@ class ResidualSACConfig(SACConfig):
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
 SPEC_LATER: dict[str, Any] = {"error_mean_s": 0.0, "integral_prior_gain": 0.0, "reward_window": "episode",
                               "reward_baseline": "none", "actor_net_arch": None, "residual_authority": 1.0,
-                              **ALGO_LATER}
+                              "action_penalty": 0.0, **ALGO_LATER}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **SPEC_LATER}
 
 

@@ -37,8 +37,13 @@ residual on it (its own a is what ``prev_action`` holds). ``residual_authority``
 can then move the loop's correction by at most s D.
 
 Reward: the mean of the environment's rewards over the agent period (the termination penalty
-included). Two training options change it, never the observation or the action (so a run is
+included). Three training options change it, never the observation or the action (so a run is
 evaluated the same either way):
+
+- ``action_penalty`` = lambda >= 0: minus lambda |a| per agent step, a the agent's own action in
+  [-1, 1] (on the integral prior, the residual on it, not the loop's part). It pulls the policy
+  toward a = 0, the base controller (or the loop) alone, where the agent cannot tell that acting
+  pays.
 
 - ``reward_window="steady"``: only periods that end inside the scenario's steady window count (the
   window the suites' Az is taken over); the start transient then earns nothing, the penalty still
@@ -81,6 +86,8 @@ EXTRA_FIELDS = ("base_action", "prev_action", "ref_correction", "ref_correction_
 ERROR_MEAN_FIELD = "error_mean"
 REWARD_WINDOWS = ("episode", "steady")
 REWARD_BASELINES = ("none", "base")
+# the largest action_penalty: above it |a| costs more than the tracking reward can give (about 1 per step)
+ACTION_PENALTY_MAX = 10.0
 
 
 def c1_command_scale(scenario: Scenario, seed: int = 12345, base: str = "C1") -> float:
@@ -115,7 +122,7 @@ class ResidualEnv(gym.Wrapper):
                  ref_bound_margin: float = 0.05, base_controller: str = "C1",
                  error_mean_s: float = 0.0, integral_prior_gain: float = 0.0,
                  reward_window: str = "episode", reward_baseline: str = "none",
-                 residual_authority: float = 1.0) -> None:
+                 residual_authority: float = 1.0, action_penalty: float = 0.0) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
@@ -161,6 +168,7 @@ class ResidualEnv(gym.Wrapper):
         self.residual_authority = check_residual_authority(residual_authority, self.integral_prior_gain)
         self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
         self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
+        self.action_penalty = check_range("action_penalty", action_penalty, 0.0, ACTION_PENALTY_MAX)
         if self.reward_baseline == "base" and self.channel == "none":
             raise ValueError("reward_baseline = 'base' needs a base controller; channel = 'none' has "
                              "none (accepted there: 'none')")
@@ -248,6 +256,8 @@ class ResidualEnv(gym.Wrapper):
         self._u_base = float(self._scratch[0])
         obs, reward, terminated, truncated, info = env.finish_periods(n, status, rsum, u, u_req,
                                                                       clip_unit(u_req / c.u_max))
+        if self.action_penalty > 0.0:
+            reward -= self.action_penalty * abs(a)
         self._prev_a = a
         self._update_error_mean(obs)
         info["u_base"] = self._u_base

@@ -94,6 +94,7 @@ def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
                           "integral_prior_gain": config.integral_prior_gain,
                           "residual_authority": config.residual_authority,
                           "reward_window": config.reward_window, "reward_baseline": config.reward_baseline,
+                          "action_penalty": config.action_penalty,
                           "ref_amplitude": (config.reference_amplitude_error_scales * sc.error_scale
                                             if ref_amplitude is None else ref_amplitude)}
     if isinstance(config, ResidualSACConfig):

@@ -1,6 +1,7 @@
-"""The residual env's training rewards: ``reward_window="steady"`` (only the steady window counts) and
+"""The residual env's training rewards: ``reward_window="steady"`` (only the steady window counts),
 ``reward_baseline="base"`` (minus the base controller's reward on a shadow plant with the same draw
-and noise), each checked against an independent computation."""
+and noise) and ``action_penalty`` (minus lambda |a|), each checked against an independent
+computation."""
 
 from __future__ import annotations
 
@@ -79,13 +80,29 @@ def test_both_together_count_the_improvement_inside_the_window():
     assert np.all(r[:49] == 0.0) and np.abs(r[50:]).max() > 0.0
 
 
+@pytest.mark.parametrize("prior", [{}, {"error_mean_s": 1.0, "integral_prior_gain": 6.0}])
+def test_the_action_penalty_subtracts_lambda_times_the_agent_s_own_action(prior):
+    """The same actions and seed with and without the penalty: the same trajectory (the reward
+    does not reach the plant) and rewards that differ by exactly 0.3 |a| per step; on the loop,
+    |a| is the agent's part, not the action applied."""
+    actions = np.random.default_rng(5).uniform(-1, 1, 100)
+    plain, e0, _, _ = _episode("reference", actions, seed=6, family="envelope-random", **prior)
+    pen, e1, _, _ = _episode("reference", actions, seed=6, family="envelope-random", action_penalty=0.3,
+                             **prior)
+    for a, b in zip(e0, e1, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(plain - pen, 0.3 * np.abs(actions[:len(plain)]), rtol=0, atol=1e-12)
+
+
 def test_runs_pass_the_settings_to_their_env():
-    cfg = ResidualSACConfig(reward_window="steady", reward_baseline="base", base_controller="C1-AW")
+    cfg = ResidualSACConfig(reward_window="steady", reward_baseline="base", base_controller="C1-AW",
+                            action_penalty=0.1)
     env = residual_env("sac-residual-ref", "example3", cfg, SHORT)
-    assert (env.reward_window, env.reward_baseline) == ("steady", "base")
+    assert (env.reward_window, env.reward_baseline, env.action_penalty) == ("steady", "base", 0.1)
 
 
-@pytest.mark.parametrize("name, bad", [("reward_window", "transient"), ("reward_baseline", "C2")])
+@pytest.mark.parametrize("name, bad", [("reward_window", "transient"), ("reward_baseline", "C2"),
+                                       ("action_penalty", -0.5), ("action_penalty", 11.0)])
 def test_bad_settings_are_refused_by_name(name, bad):
     with pytest.raises(ValueError, match=name) as info:
         make_residual_env("example3", channel="reference", residual_kwargs={name: bad}, **SHORT)
