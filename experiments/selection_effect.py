@@ -42,9 +42,11 @@ def group_effect(bench: Path, summary: dict[str, Any], group: str) -> dict[str, 
         record = read_selection(run_dir)
         if record is None:
             raise ValueError(f"{run_dir} holds no selection.json: the group {group!r} did not choose")
-        last = RunEvaluator(run_dir, FINAL_MODEL)
+        last_step = max(int(s) for s in record["candidates"])  # the final model's key
         chosen = record["candidates"][str(record["chosen_step"])]
-        final = record["candidates"][str(max(int(s) for s in record["candidates"]))]
+        final = record["candidates"][str(last_step)]
+        # the last model is replayed only where it was not the one chosen (its figures are committed)
+        last = None if record["chosen_step"] == last_step else RunEvaluator(run_dir, FINAL_MODEL)
         val = {"selected": chosen["geo_mean_Az"], "last": final["geo_mean_Az"],
                "zero_action": record["zero_action"]["geo_mean_Az"]}
         row: dict[str, Any] = {"run": rel, "chosen_step": record["chosen_step"],
@@ -54,8 +56,8 @@ def group_effect(bench: Path, summary: dict[str, Any], group: str) -> dict[str, 
             scs = load(suite)[:len(conds)]
             sel = np.array([c["Az"][group][k] for c in conds])
             ref = np.array([c["Az"][base] for c in conds])
-            if record["chosen_step"] == max(int(x) for x in record["candidates"]):
-                az_last = sel  # the last model was the one chosen: its figures are committed
+            if last is None:
+                az_last = sel
             else:
                 az_last = np.array([last.evaluate(sc, [int(c["seed"])])[0]["Az"]
                                     for sc, c in zip(scs, conds)])
