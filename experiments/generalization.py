@@ -626,6 +626,14 @@ def write_outputs(cfg: GeneralizationConfig, jobs: list[dict[str, Any]], out: Pa
 
 
 # ----------------------------------------------------------------------------- command line
+def _as_recorded(path: Path) -> str:
+    """``path`` as a summary records it: relative to the project where it lies inside (the default
+    configuration is an absolute path of this checkout, which another user does not have)."""
+    root = Path(__file__).resolve().parents[1]
+    p = path.resolve()
+    return str(p.relative_to(root)) if p.is_relative_to(root) else str(path)
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, type=Path)
@@ -668,7 +676,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             shutil.rmtree(p) if p.is_dir() else p.unlink()
     jobs = make_jobs(cfg, out)
     command = "python -m experiments.generalization " + " ".join(sys.argv[1:] if argv is None else argv)
-    meta = {"command": command, "config": str(a.config), "machine": f"{platform.machine()}, "
+    meta = {"command": command, "config": _as_recorded(a.config), "machine": f"{platform.machine()}, "
             f"{os.cpu_count()} CPUs, {platform.processor() or platform.platform()}",
             "backend": backend.name, "workers": backend.workers, "jobs": len(jobs)}
     if a.summarize:
