@@ -98,7 +98,11 @@ def geometric_mean(values: list[float]) -> float:
     return float(math.exp(np.mean(np.log(np.maximum(values, 1e-300)))))
 
 
-def _play(run: Any, scenarios: list[Any], seeds: list[int], zero: bool = False) -> dict[str, Any]:
+def play_draws(run: Any, scenarios: list[Any], seeds: list[int], zero: bool = False) -> dict[str, Any]:
+    """One deterministic episode of ``run`` (an agents.evaluation.RunEvaluator) on each scenario,
+    seeded by ``seeds``; ``zero``: the zero action instead (the run's prior alone). Returns the
+    geometric mean and the median of Az [m], the number of episodes that left the bounds, and
+    every Az."""
     from agents.evaluation import evaluate_policy
 
     az, violated = [], 0
@@ -157,8 +161,8 @@ def select_checkpoint(run_dir: str | os.PathLike, selection: CheckpointSelection
     for step, file in cands:
         run = RunEvaluator(run_dir, file)
         if reference is None:  # the prior alone (a = 0): C1-AW, or the loop on a run with it
-            reference = _play(run, scenarios, selection.seeds, zero=True)
-        figures[str(step)] = {"file": file, **_play(run, scenarios, selection.seeds)}
+            reference = play_draws(run, scenarios, selection.seeds, zero=True)
+        figures[str(step)] = {"file": file, **play_draws(run, scenarios, selection.seeds)}
     best = min(figures, key=lambda k: (figures[k]["violations"], figures[k]["geo_mean_Az"]))
     record = {"rule": selection.to_dict(), "family": config.family, "timesteps": config.timesteps,
               "seeds": selection.seeds,
