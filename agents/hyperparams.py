@@ -25,6 +25,7 @@ from agents.residual import (
     ACTION_PENALTY_MAX,
     BASES,
     REWARD_BASELINES,
+    REWARD_ERROR_SCALES_RANGE,
     REWARD_WINDOWS,
     check_residual_authority,
 )
@@ -120,6 +121,9 @@ class SACConfig:
     reward_baseline: str = "none"
     # minus this times |a| per agent step in the training reward (ResidualEnv, ``action_penalty``)
     action_penalty: float = 0.0
+    # the training reward's error scale in the scenario's error scales (ResidualEnv,
+    # ``reward_error_scales``): below 1 the reward is a log-error over the errors that matter
+    reward_error_scales: float = 1.0
     # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, 2.5-3.4 times the training steps/s
     # on CPU; docs/backends.md)
     algo: str = "sb3"
@@ -162,6 +166,11 @@ class SACConfig:
         set_("reward_window", check_choice("reward_window", self.reward_window, REWARD_WINDOWS))
         set_("reward_baseline", check_choice("reward_baseline", self.reward_baseline, REWARD_BASELINES))
         set_("action_penalty", check_real("action_penalty", self.action_penalty, 0.0, ACTION_PENALTY_MAX))
+        set_("reward_error_scales", check_real("reward_error_scales", self.reward_error_scales,
+                                               *REWARD_ERROR_SCALES_RANGE))
+        if self.reward_error_scales != 1.0 and self.reward_baseline == "base":
+            raise ValueError(f"reward_error_scales = {self.reward_error_scales!r} needs reward_baseline = "
+                             "'none' (the base's reward on the shadow plant is not rescaled)")
 
     def sb3_kwargs(self) -> dict[str, Any]:
         """The keywords of SB3's SAC constructor, each given explicitly."""
@@ -227,7 +236,7 @@ class ResidualSACConfig(SACConfig):
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
 SPEC_LATER: dict[str, Any] = {"error_mean_s": 0.0, "integral_prior_gain": 0.0, "reward_window": "episode",
                               "reward_baseline": "none", "actor_net_arch": None, "residual_authority": 1.0,
-                              "action_penalty": 0.0, **ALGO_LATER}
+                              "action_penalty": 0.0, "reward_error_scales": 1.0, **ALGO_LATER}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **SPEC_LATER}
 
 

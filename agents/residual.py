@@ -37,13 +37,21 @@ residual on it (its own a is what ``prev_action`` holds). ``residual_authority``
 can then move the loop's correction by at most s D.
 
 Reward: the mean of the environment's rewards over the agent period (the termination penalty
-included). Three training options change it, never the observation or the action (so a run is
+included). Four training options change it, never the observation or the action (so a run is
 evaluated the same either way):
 
 - ``action_penalty`` = lambda >= 0: minus lambda |a| per agent step, a the agent's own action in
   [-1, 1] (on the integral prior, the residual on it, not the loop's part). It pulls the policy
   toward a = 0, the base controller (or the loop) alone, where the agent cannot tell that acting
   pays.
+
+- ``reward_error_scales`` = c in [1e-3, 1]: the reward's error scale in the scenario's error
+  scales, r = -log(1 + |e| / (c error_scale)) per period (the environment's reward at c = 1, bit for
+  bit). Below the errors that matter, the reward is a log-error, so a 10 % gain counts the same on
+  a draw tracked to micrometres as on one tracked to tens of micrometres, as the suites' median
+  ratios and the checkpoint selection's geometric mean weigh it; at c = 1 (0.1 mm in the families)
+  it is nearly linear in |e| there, so an agent may trade a large relative loss on an easy draw for
+  the same absolute gain on a hard one.
 
 - ``reward_window="steady"``: only periods that end inside the scenario's steady window count (the
   window the suites' Az is taken over); the start transient then earns nothing, the penalty still
@@ -88,6 +96,7 @@ REWARD_WINDOWS = ("episode", "steady")
 REWARD_BASELINES = ("none", "base")
 # the largest action_penalty: above it |a| costs more than the tracking reward can give (about 1 per step)
 ACTION_PENALTY_MAX = 10.0
+REWARD_ERROR_SCALES_RANGE = (1e-3, 1.0)
 
 
 def c1_command_scale(scenario: Scenario, seed: int = 12345, base: str = "C1") -> float:
@@ -122,7 +131,8 @@ class ResidualEnv(gym.Wrapper):
                  ref_bound_margin: float = 0.05, base_controller: str = "C1",
                  error_mean_s: float = 0.0, integral_prior_gain: float = 0.0,
                  reward_window: str = "episode", reward_baseline: str = "none",
-                 residual_authority: float = 1.0, action_penalty: float = 0.0) -> None:
+                 residual_authority: float = 1.0, action_penalty: float = 0.0,
+                 reward_error_scales: float = 1.0) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
@@ -169,6 +179,12 @@ class ResidualEnv(gym.Wrapper):
         self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
         self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
         self.action_penalty = check_range("action_penalty", action_penalty, 0.0, ACTION_PENALTY_MAX)
+        self.reward_error_scales = check_range("reward_error_scales", reward_error_scales,
+                                               *REWARD_ERROR_SCALES_RANGE)
+        if self.reward_error_scales != 1.0 and self.reward_baseline == "base":
+            raise ValueError(f"reward_error_scales = {reward_error_scales!r} rescales the agent's reward but "
+                             "not the base's on the shadow plant: with reward_baseline = 'base' it must "
+                             "be 1.0")
         if self.reward_baseline == "base" and self.channel == "none":
             raise ValueError("reward_baseline = 'base' needs a base controller; channel = 'none' has "
                              "none (accepted there: 'none')")
@@ -216,6 +232,14 @@ class ResidualEnv(gym.Wrapper):
         t0, t1 = sc.steady_window
         return (int(math.ceil(t0 / sc.control_period - 1e-9)), int(math.floor(t1 / sc.control_period + 1e-9)))
 
+    def _rescaled_reward_sum(self, k0: int, n: int) -> float:
+        """The sum of -log(1 + |e| / (c error_scale)) over the block's periods that count (the
+        reward window), e the true error of each period (:attr:`last_block`'s first column)."""
+        k = k0 + 1 + np.arange(n)
+        counted = (k >= self._reward_k[0]) & (k <= self._reward_k[1])
+        scale = self.reward_error_scales * self.base_env.scenario.error_scale
+        return float(-np.log1p(np.abs(self._trace[:n, 0][counted]) / scale).sum())
+
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -248,6 +272,8 @@ class ResidualEnv(gym.Wrapper):
             self._sim_args, normals,
             (self.c1.params, self.c1.state, self.c1.nominal), self._block_settings,
             self._d, self._scratch, self._trace, self._reward_k)
+        if self.reward_error_scales != 1.0:  # the same periods, on the rescaled error
+            rsum = self._rescaled_reward_sum(k0, n)
         if self._shadow is not None:
             rsum -= self._shadow.advance(n, k0, normals, self._block_settings, self._reward_k)
         # (true error [m], applied u [V], reference correction d [m] and its rate [m/s] that C1

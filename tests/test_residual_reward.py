@@ -1,6 +1,7 @@
 """The residual env's training rewards: ``reward_window="steady"`` (only the steady window counts),
 ``reward_baseline="base"`` (minus the base controller's reward on a shadow plant with the same draw
-and noise) and ``action_penalty`` (minus lambda |a|), each checked against an independent
+and noise), ``action_penalty`` (minus lambda |a|) and ``reward_error_scales`` (the reward's error
+scale), each checked against an independent
 computation."""
 
 from __future__ import annotations
@@ -94,15 +95,51 @@ def test_the_action_penalty_subtracts_lambda_times_the_agent_s_own_action(prior)
     np.testing.assert_allclose(plain - pen, 0.3 * np.abs(actions[:len(plain)]), rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("window", ["episode", "steady"])
+def test_the_rescaled_reward_is_the_log_error_on_the_smaller_scale(window):
+    """With c = 0.01 on a family with noise and on the loop: the same trajectory as c = 1 (the reward
+    does not reach the plant) and, per agent step, the mean over its periods that count of
+    -log(1 + |e| / (c e_s)), from the errors the wrapper reports, with numpy; at c = 1 the reward is
+    the environment's, bit for bit."""
+    actions = np.random.default_rng(8).uniform(-1, 1, 100)
+    prior = {"error_mean_s": 1.0, "integral_prior_gain": 6.0, "reward_window": window}
+    plain, e0, times, env = _episode("reference", actions, seed=9, family="envelope-random", **prior)
+    r, e1, _, _ = _episode("reference", actions, seed=9, family="envelope-random", reward_error_scales=0.01,
+                           **prior)
+    one, _, _, _ = _episode("reference", actions, seed=9, family="envelope-random", reward_error_scales=1.0,
+                            **prior)
+    np.testing.assert_array_equal(one, plain)
+    sc = env.base_env.scenario
+    dt = sc.control_period
+    for k, (a, b, rk, tk) in enumerate(zip(e0, e1, r, times, strict=True)):
+        np.testing.assert_array_equal(a, b)
+        t_end = tk - dt * (len(b) - 1 - np.arange(len(b)))
+        inside = np.ones(len(b), bool) if window == "episode" else t_end >= 0.5 - 1e-9
+        want = np.sum(np.where(inside, -np.log1p(np.abs(b) / (0.01 * sc.error_scale)), 0.0)) / len(b)
+        assert rk == pytest.approx(want, rel=1e-12, abs=1e-15), k
+    assert np.all(r[50:] < plain[50:])  # a smaller scale: a larger cost for the same error
+
+
+def test_the_rescaled_reward_refuses_the_shadow_baseline():
+    with pytest.raises(ValueError, match="reward_error_scales = 0.1"):
+        make_residual_env("example3", channel="reference",
+                          residual_kwargs={"reward_error_scales": 0.1, "reward_baseline": "base"}, **SHORT)
+    with pytest.raises(ValueError, match="reward_error_scales = 0.1"):
+        ResidualSACConfig(reward_error_scales=0.1, reward_baseline="base")
+
+
 def test_runs_pass_the_settings_to_their_env():
     cfg = ResidualSACConfig(reward_window="steady", reward_baseline="base", base_controller="C1-AW",
                             action_penalty=0.1)
     env = residual_env("sac-residual-ref", "example3", cfg, SHORT)
     assert (env.reward_window, env.reward_baseline, env.action_penalty) == ("steady", "base", 0.1)
+    env = residual_env("sac-residual-ref", "example3", ResidualSACConfig(reward_error_scales=0.05), SHORT)
+    assert env.reward_error_scales == 0.05
 
 
 @pytest.mark.parametrize("name, bad", [("reward_window", "transient"), ("reward_baseline", "C2"),
-                                       ("action_penalty", -0.5), ("action_penalty", 11.0)])
+                                       ("action_penalty", -0.5), ("action_penalty", 11.0),
+                                       ("reward_error_scales", 0.0), ("reward_error_scales", 2.0)])
 def test_bad_settings_are_refused_by_name(name, bad):
     with pytest.raises(ValueError, match=name) as info:
         make_residual_env("example3", channel="reference", residual_kwargs={name: bad}, **SHORT)
