@@ -11,8 +11,10 @@ its agent (``--model agent``: the selected model where the run has one). The zer
 run's prior alone: its base, or the scripted loop on a run with one) plays the same draws once per
 group. Per group: each seed's geometric-mean Az [m] over the draws, its ratio to the zero
 action's, the violations, the mean over seeds and the worst seed, and the hyperparameters that
-differ between the groups, so a sweep reads as one table. A setting chosen by these figures was
-chosen without looking at the suites.
+differ between the groups, so a sweep reads as one table. Where the agent gains or loses: the
+geometric mean over seeds and draws of its Az over the zero action's, on the half of the draws the
+zero action tracks best (the easier half: its Az below its median) and on the other half. A
+setting chosen by these figures was chosen without looking at the suites.
 """
 
 from __future__ import annotations
@@ -67,10 +69,14 @@ def group_scores(group_dir: Path, draws: int, seed0: int, model: str) -> dict[st
                      "violations": fig["violations"], "Az": fig["Az"]})
     g = np.array([r["geo_mean_Az"] for r in rows])
     assert zero is not None and family is not None
+    log_ratio = np.log(np.array([r["Az"] for r in rows]) / np.array(zero["Az"]))  # (seeds, draws)
+    easier = np.array(zero["Az"]) < np.median(zero["Az"])
     return {"group": str(group_dir), "family": family, "hyperparameters": config.hyperparameters.to_dict(),
             "per_seed": rows, "mean_geo_mean_Az": float(g.mean()), "worst_geo_mean_Az": float(g.max()),
             "mean_vs_zero_action": float(g.mean() / zero["geo_mean_Az"] - 1.0),
-            "violations": int(sum(r["violations"] for r in rows)), "zero_action": zero}
+            "violations": int(sum(r["violations"] for r in rows)),
+            "ratio_to_zero_easier_half": float(np.exp(log_ratio[:, easier].mean())),
+            "ratio_to_zero_harder_half": float(np.exp(log_ratio[:, ~easier].mean())), "zero_action": zero}
 
 
 def differing(groups: list[dict[str, Any]]) -> list[str]:
@@ -100,7 +106,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print(f"{g['group']} ({setting or 'no differing setting'}): geo-mean Az "
               f"{g['mean_geo_mean_Az']:.3g} m (worst seed {g['worst_geo_mean_Az']:.3g}; seeds {seeds}), "
               f"{100 * g['mean_vs_zero_action']:+.1f} % against the zero action's {zero:.3g}, "
-              f"{g['violations']} violations")
+              f"{g['violations']} violations; Az / zero action's {g['ratio_to_zero_easier_half']:.2f} on "
+              f"the easier half of the draws, {g['ratio_to_zero_harder_half']:.2f} on the harder")
     if args.out is not None:
         atomic_write_json(args.out, result)
         print(f"wrote {args.out}")

@@ -31,6 +31,15 @@ def test_scores_reproduce_the_committed_selection_records(model, tmp_path):
         assert row["geo_mean_Az"] == pytest.approx(geometric_mean(want), rel=1e-9)
     assert group["zero_action"]["Az"] == pytest.approx(record["zero_action"]["Az"][:3], rel=1e-9)
     assert group["worst_geo_mean_Az"] == max(r["geo_mean_Az"] for r in group["per_seed"])
+    # draws 40000-40002: the zero action's median splits them into one easier draw and two harder
+    zero = group["zero_action"]["Az"]
+    easier = [j for j in range(3) if zero[j] < sorted(zero)[1]]
+    assert len(easier) == 1
+    ratios = [[r["Az"][j] / zero[j] for j in range(3)] for r in group["per_seed"]]
+    assert group["ratio_to_zero_easier_half"] == pytest.approx(
+        geometric_mean([row[j] for row in ratios for j in easier]), rel=1e-9)
+    assert group["ratio_to_zero_harder_half"] == pytest.approx(
+        geometric_mean([row[j] for row in ratios for j in range(3) if j not in easier]), rel=1e-9)
 
 
 def test_differing_names_only_the_settings_that_change():
