@@ -95,7 +95,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--seed0", type=int, default=40_000, help="seed of the first draw (default 40000)")
     ap.add_argument("--out", type=out_file_arg, default=None, help="also write the scores to this JSON file")
     args = ap.parse_args(argv)
-    groups = [group_scores(g, args.draws, args.seed0, args.model) for g in args.groups]
+    try:
+        groups = [group_scores(g, args.draws, args.seed0, args.model) for g in args.groups]
+    except (FileNotFoundError, ValueError) as e:  # a bad folder or rule: a message, not a traceback
+        ap.error(str(e))
     keys = differing(groups)
     result = {"draws": args.draws, "seed0": args.seed0, "model": args.model, "differing": keys,
               "groups": groups}

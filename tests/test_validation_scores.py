@@ -55,3 +55,12 @@ def test_a_folder_without_runs_is_refused(tmp_path):
         run_dirs(tmp_path)
     with pytest.raises(ValueError, match="is not a folder"):
         run_dirs(tmp_path / "missing")
+
+
+def test_the_command_refuses_bad_input_with_a_message(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["--groups", str(tmp_path)])
+    assert "holds no run folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--groups", str(GROUP), "--draws", "0"])
+    assert "draws = 0" in capsys.readouterr().err
