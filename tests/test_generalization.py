@@ -332,8 +332,11 @@ def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     row = summary["suites"]["envelope-v0"]["conditions"][i]
     assert row["family"] == "mismatch-random"
     (m,) = evaluate_run(run, load("envelope-v0")[i], [row["seed"]])
-    # one machine gives it bit for bit; another CPU may round torch's matrix products differently
-    assert m["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9)
+    # one machine gives it bit for bit. On another CPU torch's kernels round the policy's matrix
+    # products differently, and the closed loop carries the last bits into Az: the 30,000-step
+    # (torch) model, recorded on an Intel Xeon, gives 5.487e-5 against 5.535e-5 m on an AMD EPYC
+    # (0.9 %). The SBX models (JAX) reproduce to 1e-9 on both.
+    assert m["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9 if results != "generalization-30k" else 0.02)
     assert int(m["violated"]) <= row["violated"][name]
     effect = root / "selection_effect.json"
     if effect.is_file():  # the run's last model is another one, replayed by experiments.selection_effect

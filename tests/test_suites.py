@@ -2,17 +2,51 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from hydro_env import suites
 
 
+def _assert_close(new, old, where=""):
+    """Equal structure and values, floats to 1e-12: numpy's vectorised exp and log round the last
+    bit differently on another CPU (a multi-sine's frequencies, drawn on an Intel Xeon, regenerate
+    one ulp apart on an AMD EPYC)."""
+    if isinstance(old, dict):
+        assert isinstance(new, dict) and sorted(new) == sorted(old), where
+        for k in old:
+            _assert_close(new[k], old[k], f"{where}/{k}")
+    elif isinstance(old, list):
+        assert isinstance(new, list) and len(new) == len(old), where
+        for i, (a, b) in enumerate(zip(new, old)):
+            _assert_close(a, b, f"{where}[{i}]")
+    elif isinstance(old, float):
+        assert new == pytest.approx(old, rel=1e-12, abs=1e-300), where
+    else:
+        assert new == old, where
+
+
 @pytest.mark.parametrize("name", suites.SUITES)
-def test_suite_regenerates_exactly_from_its_recorded_spec(name):
+def test_suite_regenerates_from_its_recorded_spec(name):
+    """Bit for bit on the CPU that drew it; elsewhere every drawn value to 1e-12, and the reference
+    path of a draw that moved by an ulp to 1e-12 of the recorded draw's path (its digest, of the
+    path's bytes, cannot match then)."""
+    from hydro_env.family import scenario_from_draw
+
     data = suites.load_data(name)
     assert data["name"] == name
     assert data["spec"] == suites.SPECS[name]
-    assert suites.regenerate(name, data["spec"]) == data["conditions"]
+    regenerated = suites.regenerate(name, data["spec"])
+    assert len(regenerated) == len(data["conditions"])
+    for new, old in zip(regenerated, data["conditions"], strict=True):
+        assert (new["id"], new["seed"]) == (old["id"], old["seed"])
+        _assert_close(new["draw"], old["draw"], old["id"])
+        if new["draw"] == old["draw"]:
+            assert new["reference_sha1"] == old["reference_sha1"], old["id"]
+        else:
+            np.testing.assert_allclose(scenario_from_draw(new["draw"]).reference.to_array(),
+                                       scenario_from_draw(old["draw"]).reference.to_array(),
+                                       rtol=1e-12, atol=1e-15, err_msg=old["id"])
 
 
 @pytest.mark.parametrize("name, minimum", [("envelope-v0", 64), ("envelope-ood-v0", 32)])
