@@ -1,0 +1,225 @@
+"""agents.output_folder: one job per output folder (owner.json), an OS-level lock, nothing made on refusal."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from agents.output_folder import (
+    LOCK_FILE,
+    OWNER_FILE,
+    FolderLockedError,
+    OutputFolderError,
+    claim_folder,
+    held_by,
+    read_owner,
+    remove_stale_temporaries,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# a process that claims a folder, says so, and holds it until killed
+HOLDER = """
+import sys, time
+from agents.output_folder import claim_folder
+claim = claim_folder(sys.argv[1], "holder-job", {"n": 1})
+print("held", flush=True)
+time.sleep(600)
+"""
+CLAIM = """
+import sys
+from agents.output_folder import OutputFolderError, claim_folder
+try:
+    with claim_folder(sys.argv[1], "holder-job", {"n": 1}):
+        print("claimed")
+except OutputFolderError as e:
+    print(e)
+    sys.exit(2)
+"""
+
+
+def _start_holder(folder: Path) -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], cwd=ROOT, stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout is not None
+    assert p.stdout.readline().strip() == "held"
+    return p
+
+
+def _claim_in_subprocess(folder: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", CLAIM, str(folder)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_a_second_process_is_refused_with_the_holders_pid_and_a_killed_holder_leaves_no_stale_lock(tmp_path):
+    d = tmp_path / "out"
+    holder = _start_holder(d)
+    try:
+        second = _claim_in_subprocess(d)
+        assert second.returncode == 2, second.stdout + second.stderr
+        assert f"in use by process {holder.pid}" in second.stdout
+        assert len(second.stdout.strip().splitlines()) == 1
+        assert held_by(d) == holder.pid
+        with pytest.raises(FolderLockedError, match=str(holder.pid)):  # in this process too
+            claim_folder(d, "holder-job", {"n": 1})
+    finally:
+        os.kill(holder.pid, signal.SIGKILL)
+        holder.wait()
+    assert (d / LOCK_FILE).exists()  # the killed holder's lock file stays; its lock does not
+    assert held_by(d) is None
+    third = _claim_in_subprocess(d)
+    assert third.returncode == 0, third.stdout + third.stderr
+    assert third.stdout.strip() == "claimed"
+
+
+def test_the_lock_is_released_when_the_claim_ends(tmp_path):
+    d = tmp_path / "out"
+    with claim_folder(d, "job", {"a": 1}) as claim:
+        assert held_by(d) == os.getpid()
+        assert claim.held
+    assert held_by(d) is None
+    claim_folder(d, "job", {"a": 1}).release()  # the same owner again
+
+
+def test_owner_json_records_the_job_and_identity(tmp_path):
+    d = tmp_path / "out"
+    with claim_folder(d, "evaluate", {"suite": "envelope-v0", "controllers": ("C1",)}):
+        pass
+    rec = json.loads((d / OWNER_FILE).read_text())
+    assert rec["job"] == "evaluate"
+    assert rec["identity"] == {"suite": "envelope-v0", "controllers": ["C1"]}
+    assert len(rec["digest"]) == 64
+    assert read_owner(d).identity == {"suite": "envelope-v0", "controllers": ["C1"]}
+
+
+def test_another_configuration_or_job_is_refused_naming_the_folder_holder_and_difference(tmp_path):
+    d = tmp_path / "out"
+    with claim_folder(d, "evaluate", {"controllers": ["C1"]}):
+        (d / "summary.json").write_text("{}")
+    with pytest.raises(OutputFolderError) as e:
+        claim_folder(d, "evaluate", {"controllers": ["PID"]})
+    msg = str(e.value)
+    assert str(d) in msg and "evaluate" in msg and '["C1"]' in msg and '["PID"]' in msg
+    assert "\n" not in msg
+    with pytest.raises(OutputFolderError, match="another job's output.*job: 'evaluate' there, 'tune' now"):
+        claim_folder(d, "tune", {"controllers": ["C1"]})
+    assert (d / "summary.json").read_text() == "{}"  # refused: nothing changed
+    assert read_owner(d).identity == {"controllers": ["C1"]}
+
+
+def test_overwrite_clears_the_previous_jobs_output_and_keeps_nothing_else(tmp_path):
+    d = tmp_path / "out"
+    with claim_folder(d, "evaluate", {"controllers": ["C1"]}):
+        (d / "summary.json").write_text("{}")
+        (d / "az_cdf.png").write_bytes(b"png")
+        (d / "sub").mkdir()
+        (d / "sub" / "x").write_text("x")
+    outside = tmp_path / "keep"
+    outside.mkdir()
+    (outside / "precious").write_text("p")
+    (d / "link").symlink_to(outside, target_is_directory=True)  # a link is removed, never followed
+    with claim_folder(d, "evaluate", {"controllers": ["PID"]}, overwrite=True):
+        assert sorted(p.name for p in d.iterdir()) == sorted([OWNER_FILE, LOCK_FILE])
+    assert (outside / "precious").read_text() == "p"
+    assert read_owner(d).identity == {"controllers": ["PID"]}
+
+
+def test_unrelated_files_are_refused_even_with_overwrite(tmp_path):
+    d = tmp_path / "home"
+    d.mkdir()
+    (d / "thesis.tex").write_text("years of work")
+    for overwrite in (False, True):
+        with pytest.raises(OutputFolderError, match="thesis.tex.*not deleted"):
+            claim_folder(d, "evaluate", {}, overwrite=overwrite)
+    assert sorted(p.name for p in d.iterdir()) == ["thesis.tex"]  # no owner.json, no lock file
+
+
+def test_a_legacy_folder_of_the_job_is_adopted_or_overwritten(tmp_path):
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "config.json").write_text("{}")
+    with pytest.raises(OutputFolderError, match="earlier train output.*--overwrite"):
+        claim_folder(d, "train", {}, legacy=["config.json"])
+    with claim_folder(d, "train", {"seed": 0}, legacy=["config.json"], adopt_legacy=True):
+        pass
+    assert (d / "config.json").exists() and read_owner(d).job == "train"
+    e = tmp_path / "run2"
+    e.mkdir()
+    (e / "config.json").write_text("{}")
+    with claim_folder(e, "train", {}, legacy=["config.json"], overwrite=True):
+        assert not (e / "config.json").exists()
+
+
+def test_a_refused_claim_creates_nothing(tmp_path):
+    missing = tmp_path / "a" / "b"
+    with pytest.raises(OutputFolderError, match="no train output to resume"):
+        claim_folder(missing, "train", {}, resume=True)
+    assert not (tmp_path / "a").exists()
+    with pytest.raises(OutputFolderError, match="exclude each other"):
+        claim_folder(missing, "train", {}, resume=True, overwrite=True)
+    assert not (tmp_path / "a").exists()
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(OutputFolderError, match="existing file"):
+        claim_folder(f, "train", {})
+
+
+def test_damaged_owner_json_is_one_line_naming_the_file(tmp_path):
+    d = tmp_path / "out"
+    d.mkdir()
+    (d / OWNER_FILE).write_text('{"job": ')
+    with pytest.raises(OutputFolderError, match=f"{OWNER_FILE}: damaged ownership record"):
+        claim_folder(d, "evaluate", {})
+    (d / OWNER_FILE).write_text("[]")
+    with pytest.raises(OutputFolderError, match="'job' .* and 'identity'"):
+        claim_folder(d, "evaluate", {})
+
+
+def test_stale_temporaries_are_removed_only_under_the_lock(tmp_path):
+    d = tmp_path / "out"
+    claim = claim_folder(d, "job", {})
+    (d / ".model.zip.abc.tmp").write_text("half")
+    (d / "checkpoints").mkdir()
+    (d / "checkpoints" / ".buffer.x.tmp.zip").write_text("half")
+    assert sorted(f.name for f in remove_stale_temporaries(claim, ["checkpoints"])) == [
+        ".buffer.x.tmp.zip", ".model.zip.abc.tmp"]
+    claim.release()
+    (d / ".late.tmp").write_text("a live writer's, for all we know")
+    with pytest.raises(RuntimeError, match="under the folder's lock"):
+        remove_stale_temporaries(claim)
+    assert (d / ".late.tmp").exists()
+
+
+def test_a_killed_writers_temporary_is_no_obstacle_in_a_legacy_folder(tmp_path):
+    d = tmp_path / "out"
+    d.mkdir()
+    (d / ".summary.json.q1.tmp").write_text("half")
+    with claim_folder(d, "evaluate", {}) as claim:
+        assert [f.name for f in remove_stale_temporaries(claim)] == [".summary.json.q1.tmp"]
+
+
+def test_two_fresh_starts_at_once_one_is_refused(tmp_path):
+    d = tmp_path / "out"
+    procs = [subprocess.Popen([sys.executable, "-c", HOLDER, str(d)], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and all(p.poll() is None for p in procs):
+            time.sleep(0.05)  # the holder never ends: the first to end is the refused one
+        alive = [p for p in procs if p.poll() is None]
+        assert len(alive) == 1
+        loser = next(p for p in procs if p.poll() is not None)
+        assert loser.returncode != 0
+        assert f"in use by process {alive[0].pid}" in loser.stderr.read()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+            p.wait()
