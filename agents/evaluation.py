@@ -16,10 +16,22 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.controller import make_controller
 from agents.policy import ScriptedPolicy
 from agents.residual import ResidualEnv
+from agents.rollout import L_E, L_T, L_U, rollout
+from agents.statistics import cvar, iqm
+from hydro_env.core import STATUS_OK
 from hydro_env.metrics import INDEX_KEYS as INDEX_KEYS  # re-exported: the keys are defined there
-from hydro_env.metrics import VIOLATED, control_effort, tracking_indices
+from hydro_env.metrics import (
+    MEAN_ABS_U,
+    SATURATION_FRACTION,
+    TRACKING_KEYS,
+    VIOLATED,
+    control_effort,
+    tracking_indices,
+)
+from hydro_env.reference import reference_grid, reference_kind, reference_to_dict
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
 
@@ -203,3 +215,78 @@ def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: li
     agent by default, or ``model_file``): per-seed metrics with at least ``Az``, ``Mz``,
     ``violated`` and ``ended_early``."""
     return RunEvaluator(run_dir, model_file).evaluate(scenario, seeds)
+
+
+# ----------------------------------------------------------------------------- suite results
+# The schema of one condition's result in a suite summary (agents.suite_evaluation). It lives here,
+# below the suite runner, so that the public evaluate() (further down) and the runner share it.
+FAIL_REFERENCE_FRACTION = 0.25
+FAIL_ERROR_SCALES = 10.0
+RESULT_KEYS = (*TRACKING_KEYS, VIOLATED, "failed", MEAN_ABS_U, SATURATION_FRACTION)
+AGGREGATE_KEYS = ("median_Az", "iqm_Az", "mean_Az", "cvar10_Az", "failure_rate", "violation_rate")
+
+
+def reference_peak(sc: Scenario) -> float:
+    """max |yd| [m] over the steady window, at the control-period samples."""
+    t0, t1 = sc.steady_window
+    ts = np.arange(round(t0 / sc.control_period), round(t1 / sc.control_period) + 1) * sc.control_period
+    out = np.empty((ts.size, 3))
+    reference_grid(sc.reference.to_array(), ts, out)
+    return float(np.max(np.abs(out[:, 0])))
+
+
+def is_failed(metrics: dict[str, Any], status: int, sc: Scenario) -> bool:
+    """Violated, or a numerical failure (``status`` not OK, Az not finite), or the tracking was lost:
+    Az above ``FAIL_REFERENCE_FRACTION`` of the reference's peak |yd| over the window and above
+    ``FAIL_ERROR_SCALES`` error scales."""
+    az = metrics["Az"]
+    lost = az > max(FAIL_REFERENCE_FRACTION * reference_peak(sc), FAIL_ERROR_SCALES * sc.error_scale)
+    return bool(status != STATUS_OK or not math.isfinite(az) or lost)
+
+
+def suite_result(metrics: dict[str, Any], status: int, sc: Scenario) -> dict[str, Any]:
+    """An episode's metrics as a suite result: the RESULT_KEYS, with ``failed`` judged."""
+    m = dict(metrics, violated=bool(metrics["violated"]), failed=is_failed(metrics, status, sc))
+    return {k: m[k] for k in RESULT_KEYS}
+
+
+def scripted_result(name: str, sc: Scenario, seed: int) -> dict[str, Any]:
+    """One episode of scripted controller ``name`` on ``sc`` by the compiled rollout."""
+    tr = rollout(make_controller(name, sc), sc, seed=seed)
+    n = tr.n_steps
+    # the policy's view: after step k+1, info["t"] = (k+1) dt, info["error"], and the u applied in it
+    t, e, u = tr.log[1:n + 1, L_T], tr.log[1:n + 1, L_E], tr.log[:n, L_U]
+    return suite_result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
+
+
+def condition_result(metrics: dict[str, Any], sc: Scenario) -> dict[str, Any]:
+    """An agent's episode (:meth:`RunEvaluator.evaluate`, :func:`evaluate_policy`) as a suite result."""
+    status = STATUS_OK
+    if metrics["violated"]:
+        status = 2
+    elif metrics["ended_early"]:
+        status = 1  # ended early without a violation: a numerical failure
+    return suite_result(metrics, status, sc)
+
+
+def scenario_record(sc: Scenario, condition: dict[str, Any]) -> dict[str, Any]:
+    """The condition's scenario as JSON: family, base, seed, the drawn fields, the reference and
+    the coordinates of the envelope maps."""
+    draw = condition["draw"]
+    ref = sc.reference
+    tp = sc.true_plant
+    return {"family": draw["family"], "base": draw["base"], "seed": condition["seed"],
+            **draw["overrides"], "reference": reference_to_dict(ref),
+            "reference_kind": reference_kind(ref), "reference_amplitude": ref.amplitude,
+            "reference_omega": ref.omega, "true_flow_gain_ratio": tp.flow_gain / sc.plant.flow_gain,
+            "true_coulomb_force": tp.coulomb_force}
+
+
+def aggregate(results: list[dict[str, Any]]) -> dict[str, float]:
+    """Over conditions: median, IQM and mean Az, CVaR10 Az (the mean of the worst 10 %, at least
+    one condition), failure and violation rates."""
+    az = np.sort(np.array([r["Az"] for r in results], dtype=float))  # sorted: the mean's summation order
+    return {"median_Az": float(np.median(az)), "iqm_Az": iqm(az), "mean_Az": float(np.mean(az)),
+            "cvar10_Az": cvar(az, 0.1),
+            "failure_rate": float(np.mean([r["failed"] for r in results])),
+            "violation_rate": float(np.mean([r["violated"] for r in results]))}

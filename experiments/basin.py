@@ -209,7 +209,7 @@ def reproduction_check(**gains: Any) -> dict[str, Any]:
 def suite_failures(suite: str, name: str = "C1-AW", **gains: Any) -> dict[str, Any]:
     """Controller ``name`` with ``gains`` on a suite, judged as experiments.evaluate judges."""
     from agents.evaluation import episode_metrics
-    from experiments.evaluate import is_failed
+    from agents.suite_evaluation import is_failed
     from hydro_env.suites import load, load_data
 
     failed, az = [], []
@@ -224,7 +224,7 @@ def suite_failures(suite: str, name: str = "C1-AW", **gains: Any) -> dict[str, A
 
 
 def suites_check(controllers: tuple[str, ...] = ("C1", "C1-AW")) -> dict[str, Any]:
-    from experiments.evaluate import evaluate_suite
+    from agents.suite_evaluation import evaluate_suite
 
     out: dict[str, Any] = {}
     for suite in ("envelope-v0", "envelope-ood-v0"):

@@ -31,9 +31,9 @@ import numpy as np
 from agents.evaluation import evaluate_policy
 from agents.integral_loop import IntegralLoop
 from agents.sac import agent_config
+from agents.suite_evaluation import condition_result
 from agents.training import residual_env
 from experiments.cli import OutPathError, check_out_dir
-from experiments.evaluate import condition_result
 from experiments.generalization import EVAL_SEED0, aggregate_one
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.scenarios import make_scenario

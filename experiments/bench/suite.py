@@ -14,7 +14,7 @@ from experiments.bench.common import FULL, Budget
 
 
 def bench_suite(budget: Budget = FULL) -> dict[str, Any]:
-    from experiments.evaluate import time_suite_scripted
+    from agents.suite_evaluation import time_suite_scripted
 
     limit = budget.suite_conditions
     full = time_suite_scripted(limit=limit)
