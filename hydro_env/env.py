@@ -65,55 +65,91 @@ def action_value(action: Any) -> float:
 class HydroServoEnv(gym.Env):
     """Valve-controlled hydraulic cylinder with time-varying output constraints.
 
-    The plant is the paper's (Li, Yao, Yang, Actuators 2026, 15, 238, eqs. 1-8) with the scenario's
-    time-varying parameters, disturbances, sensor noise and fidelity options; one ``step`` is one
-    control period (1 ms by default) of zero-order-hold input, integrated by RK4 sub-steps.
+    ## Description
 
-    **Action space**: ``Box(-1, 1, (1,), float32)``, the valve voltage over ``u_max`` (10 V by
-    default). Values outside [-1, 1] are saturated (``info["saturated"]``); NaN or inf raise
-    ValueError.
+    A servo valve drives a hydraulic cylinder whose position y must track a reference yd(t) while
+    staying inside time-varying bounds, -F1(t) < y < F2(t). The plant is the paper's (Li, Yao, Yang,
+    *Actuators* 2026, 15, 238, eqs. 1-8, Table 1 as defaults): position, velocity and both chamber
+    pressures, square-root orifice flow, the scenario's time-varying parameters, disturbances and
+    sensor noise. One `step` is one control period (1 ms by default) of zero-order-hold valve voltage,
+    integrated by RK4 sub-steps (0.1 ms). Pressures stay in [Pr, Ps] and the stroke has inelastic end
+    stops, so chamber volumes stay positive. Fidelity options beyond the paper, off in its scenarios:
+    servo-valve lag, Coulomb, Stribeck and viscous friction, a mismatch between the true plant and
+    the nominal parameters the model-based controllers get, and sensor quantisation (the scenarios
+    and the choices the paper leaves open: `docs/design.md`).
 
-    **Observation space**: ``Box(-20, 20, (14,), float32)``, order-one features of the noisy
-    measurement (see :mod:`hydro_env.observation` for the layout); with ``observation="deployable"``
-    ``Box(-20, 20, (11,), float32)``: no time, no reference phase, fixed scales
-    (:attr:`observation_fields` names the slots). Scripted controllers read the raw
-    SI measurement instead through :attr:`measurement` (layout :data:`MEASUREMENT_FIELDS`).
+    ## Action Space
 
-    **Reward**: ``-log(1 + |y - yd| / error_scale)`` per step, true position error, zero when exact;
-    leaving the bounds adds ``-termination_penalty`` (100 by default).
+    `Box(-1, 1, (1,), float32)`: the valve voltage over `u_max` (10 V by default). Values outside
+    [-1, 1] are saturated and reported (`info["saturated"]`, `info["u_requested"]`); NaN or inf
+    raise `ValueError`, as do a wrong shape and a non-numeric dtype (`TypeError`).
 
-    **Episode end**: ``terminated`` when y <= -F1(t) or y >= F2(t) (``info["termination"] ==
-    "constraint"``) or on a numerical failure (``"numerical"``); ``truncated`` at the scenario's
-    duration (``"time"``).
+    ## Observation Space
 
-    **Info** (every step): ``error`` (true y - yd, m), ``u`` (applied voltage, V), ``u_requested``
-    (V), ``saturated`` (bool), ``t`` (s), ``margin`` (distance to the nearer bound, m), and
-    ``termination`` on the last step.
+    `Box(-20, 20, (14,), float32)`: order-one features of the noisy measurement, in the order of
+    `hydro_env.observation.OBS_FIELDS`: the symlog-scaled error and error rate, the position, the
+    reference and its two derivatives, the margins to both bounds, both chamber pressures, the
+    reference's phase (sine and cosine), the time, and the previous action. With
+    `observation="deployable"`: `Box(-20, 20, (11,), float32)`, without the phase and the time and
+    with fixed reference scales (1 cm at pi rad/s), so one feature means one physical quantity on
+    every scenario of a family. `observation_fields` names the slots. Scripted controllers read the
+    raw SI measurement instead, `env.unwrapped.measurement` (noisy y, v, P1, P2, then yd, dyd, ddyd,
+    F1, dF1, F2, dF2, t; layout `MEASUREMENT_FIELDS`).
 
-    **Arguments**: ``scenario`` (a name from :data:`hydro_env.scenarios.SCENARIOS` or a
-    :class:`Scenario`), ``render_mode`` (``None`` or ``"rgb_array"``), ``observation`` (a layout of
-    :data:`hydro_env.observation.OBSERVATION_LAYOUTS`: ``"full"``, the default, or
-    ``"deployable"``), and any scenario, plant,
-    mismatch, disturbance or noise field as a keyword (``Scenario.accepted_overrides()``), e.g.
-    ``gym.make("HydroServo-v0", scenario="example3", sigma_y=0.0, coulomb_force=50.0)``.
-    ``reset(options={"y0": 0.2})`` starts from another position. ``family`` (a name of
-    :data:`hydro_env.families.FAMILIES` or a :class:`hydro_env.family.ScenarioFamily` or
-    :class:`hydro_env.family.FamilyMixture`, instead of
-    ``scenario``) draws a new scenario at every reset from the env's generator just seeded (same
-    seed, same draw; the keywords apply on top of each draw): :attr:`scenario` is the draw and the
-    reset info's ``"scenario"`` its record (:meth:`ScenarioFamily.draw`).
+    ## Rewards
 
-    **For wrappers** (the public seam; nothing outside ``hydro_env`` touches an underscored
-    attribute): :attr:`sim` (the live simulation arrays, :class:`hydro_env.core.SimArrays`),
-    :attr:`step_index`, :meth:`block_normals` and :meth:`finish_periods` let a compiled caller advance
-    the env itself (``agents.residual`` does).
+    `-log(1 + |y - yd| / error_scale)` per step, on the true position error: 0 when exact, about -0.7
+    at one error scale (0.1 mm in Example 3). Leaving the bounds adds `-termination_penalty` (100 by
+    default) once.
 
-    **Version History**
+    ## Starting State
 
-    * v0: initial version. The observation's layout is named by
-      :data:`hydro_env.observation.OBS_FIELDS`, which trained runs record and check on loading;
-      the raw measurement's by :data:`MEASUREMENT_FIELDS`. A change of either, of the dynamics or of
-      the reward that changes results makes a new version.
+    The scenario's initial state: y0 (0 m in Example 3), v0 = 0 and both chambers at (Ps + Pr) / 2,
+    unless the scenario sets them; `reset(options={"y0": 0.2})` starts from another position. The
+    seed of `reset` draws the measurement noise. With a `family`, each reset draws a new scenario
+    (start, reference, noise, plant) from the generator just seeded: the same seed gives the same
+    draw.
+
+    ## Episode End
+
+    `terminated` when y <= -F1(t) or y >= F2(t) (`info["termination"] == "constraint"`) or on a
+    numerical failure (`"numerical"`: the last finite state is kept, so no NaN leaves the env);
+    `truncated` at the scenario's duration (`"time"`; 10 s in Example 3).
+
+    ## Arguments
+
+    - `scenario`: a name of `hydro_env.scenarios.SCENARIOS` (`"example3"` by default) or a
+      `Scenario`.
+    - `family`: instead of `scenario`, a name of `hydro_env.families.FAMILIES` (e.g.
+      `"mismatch-random"`), a `ScenarioFamily` or a `FamilyMixture`; `scenario` is then the draw
+      and the reset info's `"scenario"` its record.
+    - `observation`: a layout of `hydro_env.observation.OBSERVATION_LAYOUTS`, `"full"` (the default)
+      or `"deployable"`.
+    - `render_mode`: `None` or `"rgb_array"` (y, yd, the bounds and u of the episode so far).
+    - Any scenario, plant, mismatch, disturbance or noise field as a keyword
+      (`Scenario.accepted_overrides()`), applied on top of each draw of a family:
+      `gym.make("HydroServo-v0", scenario="example3", sigma_y=0.0, coulomb_force=50.0)`.
+
+    Every value is checked once at construction; a wrong one raises `ValueError` naming the field,
+    the value and the allowed range.
+
+    ## Info
+
+    Every step: `error` (true y - yd, m), `u` (applied voltage, V), `u_requested` (V),
+    `saturated` (bool), `t` (s), `margin` (distance to the nearer bound, m), and `termination` on the
+    last step.
+
+    ## For wrappers
+
+    The public seam (nothing outside `hydro_env` touches an underscored attribute): `sim` (the
+    live simulation arrays, `hydro_env.core.SimArrays`), `step_index`, `block_normals` and
+    `finish_periods` let a compiled caller advance the env itself (`agents.residual` does).
+
+    ## Version History
+
+    - v0: initial version. The observation's layout is named by `hydro_env.observation.OBS_FIELDS`,
+      which trained runs record and check on loading, the raw measurement's by `MEASUREMENT_FIELDS`.
+      A change of either, of the dynamics or of the reward that changes results makes a new version.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
