@@ -12,6 +12,7 @@ branch in :func:`controller_step` (compiled dispatch cannot read a table), right
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -31,7 +32,7 @@ from agents.c1 import (
 from agents.c2 import N_C2_STATE, C2Params, c2_step
 from agents.pid import N_PID_STATE, PIDParams, pid_step
 from hydro_env.jit import njit
-from hydro_env.measurement import measurement_finite
+from hydro_env.measurement import N_MEAS, measurement_finite
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
 from hydro_env.validation import check_choice, check_keywords, field_names
@@ -40,11 +41,25 @@ KIND_C1, KIND_C2, KIND_PID, KIND_ZERO = range(4)
 
 
 @njit
-def controller_step(kind, meas, nom, params, state, dt):
-    # a sensor dropout (a NaN or inf entry): the model-based laws command 0 V and hold their states,
-    # so they resume from the last finite state (the PID keeps its own handling: its integral)
-    if kind != KIND_PID and not measurement_finite(meas):
-        return 0.0
+def controller_step(kind, meas, nom, params, state, dt, held):
+    """One period of law ``kind``. ``held`` (N_MEAS + 1, see :func:`new_held`) keeps each channel's
+    last finite value and, in its last slot, the count of periods that used a held value."""
+    # a sensor dropout (a NaN or inf entry): the model-based laws see that channel's last finite
+    # value, so their filter states stay finite; with no finite value yet they command 0 V and hold
+    # their states. A finite measurement goes to the law as it is (bit for bit the unguarded law).
+    # The PID keeps its own handling (its integral).
+    if kind != KIND_PID:
+        if measurement_finite(meas):
+            for i in range(N_MEAS):
+                held[i] = meas[i]
+        else:
+            for i in range(N_MEAS):
+                if math.isfinite(meas[i]):
+                    held[i] = meas[i]
+            if not measurement_finite(held):
+                return 0.0
+            held[N_MEAS] += 1.0
+            meas = held[:N_MEAS]
     if kind == KIND_C1:
         return c1_step(meas, nom, params, state, dt)
     if kind == KIND_C2:
@@ -52,6 +67,13 @@ def controller_step(kind, meas, nom, params, state, dt):
     if kind == KIND_PID:
         return pid_step(meas, nom, params, state, dt)
     return 0.0
+
+
+def new_held() -> np.ndarray:
+    """The hold array of :func:`controller_step` after a reset: no finite value seen, no period held."""
+    held = np.full(N_MEAS + 1, np.nan)
+    held[N_MEAS] = 0.0
+    return held
 
 
 @dataclass(frozen=True)
@@ -100,12 +122,20 @@ class ScriptedController:
         self.nominal = np.ascontiguousarray(nominal, dtype=np.float64)
         self.dt = float(dt)
         self.config = config
+        self.held = new_held()
 
     def reset(self) -> None:
         self.state[:] = 0.0
+        self.held[:] = new_held()
+
+    @property
+    def held_periods(self) -> int:
+        """Periods since the reset in which a non-finite measurement channel was replaced by its
+        last finite value (model-based laws only)."""
+        return int(self.held[N_MEAS])
 
     def __call__(self, meas: np.ndarray) -> float:
-        return controller_step(self.kind, meas, self.nominal, self.params, self.state, self.dt)
+        return controller_step(self.kind, meas, self.nominal, self.params, self.state, self.dt, self.held)
 
     def __repr__(self) -> str:
         return f"ScriptedController({self.name!r})"

@@ -267,10 +267,11 @@ class ResidualEnv(gym.Wrapper):
         c = env.core
         normals = env.block_normals(self.hold)
         k0 = env.step_index
+        held0 = self.c1.held_periods
         status, n, rsum, u, u_req = _residual_block(
             CHANNEL_CODE[self.channel], applied, self.hold, k0, c.model_args, c.episode_args,
             self._sim_args, normals,
-            (self.c1.params, self.c1.state, self.c1.nominal), self._block_settings,
+            (self.c1.params, self.c1.state, self.c1.nominal, self.c1.held), self._block_settings,
             self._d, self._scratch, self._trace, self._reward_k)
         if self.reward_error_scales != 1.0:  # the same periods, on the rescaled error
             rsum = self._rescaled_reward_sum(k0, n)
@@ -288,6 +289,8 @@ class ResidualEnv(gym.Wrapper):
         self._update_error_mean(obs)
         info["u_base"] = self._u_base
         info["reference_correction"] = float(self._d[0])
+        # periods of this step in which the base controller saw a held (last finite) measurement
+        info["measurement_held"] = self.c1.held_periods - held0
         return self._observation(obs), reward, terminated, truncated, info
 
 
@@ -314,7 +317,7 @@ def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, no
     """Advance ``hold`` control periods of C1 + residual on the env's arrays, in one compiled call.
 
     From step index k0, on ``tuple()`` of the env's KernelModel, EpisodeSpec and SimArrays (``env.sim``), with
-    normals[j] for period j; c1_args = (params, state, nominal) of C1, settings = (authority [V],
+    normals[j] for period j; c1_args = (params, state, nominal, held) of C1, settings = (authority [V],
     reference amplitude [m], filter frequency [rad/s], bound margin fraction). Stops early on a
     violation or at the episode's last period. Returns (status, periods done, reward sum, last
     applied u, last requested u); the reward sum holds the periods k with
@@ -322,7 +325,7 @@ def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, no
     (control_step) and the batch rollouts (controller_step).
     """
     model, ep, s = KernelModel(*model_args), EpisodeSpec(*episode_args), SimArrays(*sim_args)
-    cparams, cstate, nominal = c1_args
+    cparams, cstate, nominal, held = c1_args
     authority, ref_amp, w, margin_frac = settings
     k_lo, k_hi = reward_steps
     x, meas, out, dt, u_max, k_end = s.x, s.meas, s.out, ep.dt, ep.u_max, ep.n_steps
@@ -365,7 +368,7 @@ def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, no
                 dd += ddd * dt
                 dstate[0] = d + dd * dt
                 dstate[1] = dd
-            u_base = controller_step(KIND_C1, shaped, nominal, cparams, cstate, dt)
+            u_base = controller_step(KIND_C1, shaped, nominal, cparams, cstate, dt, held)
             u_req = u_base + (a * authority if channel == 0 else 0.0)
         u = saturate(u_req, u_max)
         scratch[0] = u_base
@@ -408,7 +411,7 @@ class _Shadow:
         c, ctrl = self.env.core, self.controller
         status, _, rsum, _, _ = _residual_block(
             self.channel, 0.0, n, k0, c.model_args, c.episode_args, self.sim_args, normals,
-            (ctrl.params, ctrl.state, ctrl.nominal), settings, self.d, self.scratch, self.trace,
+            (ctrl.params, ctrl.state, ctrl.nominal, ctrl.held), settings, self.d, self.scratch, self.trace,
             reward_steps)
         self.alive = status == STATUS_OK
         return rsum

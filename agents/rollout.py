@@ -46,7 +46,7 @@ def _log_row(log, diag, k, t, x, meas, u, u_cmd, err, cstate):
 def _rollout(controller_args, model_args, episode_args, sim_args, n_steps, normals, log, diag):
     """n_steps periods of the controller (kind, params, state, nominal) on the plant; normals[k] is
     period k's draw (row 0 the reset's)."""
-    kind, cparams, cstate, nominal = controller_args
+    kind, cparams, cstate, nominal, held = controller_args
     model, ep, s = KernelModel(*model_args), EpisodeSpec(*episode_args), SimArrays(*sim_args)
     x, meas, dt = s.x, s.meas, ep.dt
     observe(0.0, model, SimArrays(x, s.work, normals[0], meas, s.out))
@@ -56,7 +56,7 @@ def _rollout(controller_args, model_args, episode_args, sim_args, n_steps, norma
     u_cmd = 0.0
     for k in range(n_steps):
         t = k * dt
-        u_cmd = controller_step(kind, meas, nominal, cparams, cstate, dt)
+        u_cmd = controller_step(kind, meas, nominal, cparams, cstate, dt, held)
         u = saturate(u_cmd, ep.u_max)
         _log_row(log, diag, k, t, x, meas, u, u_cmd, x[X_Y] - meas[M_YD], cstate)
         status = control_step(t, u, model, SimArrays(x, s.work, normals[k + 1], meas, s.out))
@@ -107,7 +107,7 @@ def rollout(controller: ScriptedController, sc: Scenario, *, seed: int | None = 
     normals = env_normals(sc, n_steps, seed)
     log = np.zeros((n_steps + 1, N_LOG))
     diag = np.zeros((n_steps + 1, controller.state.shape[0]))
-    ctrl = (controller.kind, controller.params, controller.state, controller.nominal)
+    ctrl = (controller.kind, controller.params, controller.state, controller.nominal, controller.held)
     status, n = _rollout(ctrl, core.model_args, core.episode_args, tuple(new_sim(core.x0)), n_steps,
                          normals, log, diag)
     return Trajectory(log, diag, int(status), int(n), controller.name)

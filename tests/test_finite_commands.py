@@ -114,11 +114,11 @@ MODEL_BASED = [n for n in CONTROLLERS if n not in ("zero", "PID")]
 @pytest.mark.parametrize("name", MODEL_BASED)
 @pytest.mark.parametrize("channel", [M_Y, M_V, M_YD], ids=["y", "v", "yd"])
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
-def test_a_dropout_gives_0_v_and_the_controller_resumes_from_its_last_finite_state(name, channel, bad,
-                                                                                  meas0):
-    """A sensor dropout (one period with a NaN or inf entry) commands 0 V and holds every state, so
-    the next finite period gives bit for bit the command of a controller that never saw it (before,
-    the states went NaN and the command stayed at 0 V for the rest of the episode)."""
+def test_a_dropout_holds_the_channels_last_finite_value(name, channel, bad, meas0):
+    """A sensor dropout (one period with a NaN or inf entry) gives the law that channel's last
+    finite value (issue 29, item 12): the command and states are those of a controller fed the
+    held measurement, the period is counted in held_periods, and the next finite period continues
+    bit for bit as that controller (before: 0 V for the period, or NaN states for good)."""
     seen, unseen = make_controller(name, "example3"), make_controller(name, "example3")
     for c in (seen, unseen):
         c.reset()
@@ -126,10 +126,21 @@ def test_a_dropout_gives_0_v_and_the_controller_resumes_from_its_last_finite_sta
     dropout, after = meas0.copy(), meas0.copy()
     dropout[channel] = bad
     after[M_Y] += 1e-4  # a later period, with an error the controller acts on
-    held = seen.state.copy()
-    assert seen(dropout) == 0.0
-    assert np.array_equal(seen.state, held)
+    assert seen(dropout) == unseen(meas0)  # the held value is meas0's
+    assert np.array_equal(seen.state, unseen.state)
+    assert (seen.held_periods, unseen.held_periods) == (1, 0)
     u_seen, u_unseen = seen(after), unseen(after)
     assert u_seen == u_unseen and math.isfinite(u_seen) and u_seen != 0.0
-    assert np.array_equal(seen.state, unseen.state)
-    assert np.isfinite(seen.state).all()
+    assert np.array_equal(seen.state, unseen.state) and np.isfinite(seen.state).all()
+    seen.reset()
+    assert seen.held_periods == 0
+
+
+@pytest.mark.parametrize("name", MODEL_BASED)
+def test_a_dropout_before_any_finite_value_gives_0_v_and_holds_the_states(name, meas0):
+    ctrl = make_controller(name, "example3")
+    ctrl.reset()
+    bad = meas0.copy()
+    bad[M_V] = math.nan
+    assert ctrl(bad) == 0.0 and not ctrl.state.any() and ctrl.held_periods == 0
+    assert math.isfinite(ctrl(meas0))
