@@ -5,7 +5,9 @@ envelope suites, against their base controller, the PID and an ILC anchor.
         [--overwrite | --resume] [--summarize] [--backend process|ray] [--address auto|HOST:PORT]
         [--workers W] [--max-retries R]
 
-The configuration file (default ``experiments/generalization.json``) holds the whole budget: the
+The configuration file (default ``experiments/configs/generalization.json``; a variant there names
+it with ``"extends"`` and holds only what it changes, as a JSON merge patch: agents.config_layers;
+the variants are described in docs/generalization-variants.md) holds the whole budget: the
 training family (``envelope-random``: a new draw of example3-random or mismatch-random at every
 episode), the base controller the residuals act on, agent steps per run, the learned groups (agent,
 training seeds 0..K-1, optionally another base), hyperparameter overrides per agent, the scripted
@@ -51,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.config_layers import load_layered
 from agents.hyperparams import SPEC_LATER
 from agents.residual import BASES
 from agents.sac import AGENT_KINDS, agent_config
@@ -62,7 +65,7 @@ from hydro_env.scenarios import SCENARIOS
 from hydro_env.suites import SUITES
 from hydro_env.validation import check_choice
 
-DEFAULT_CONFIG = Path(__file__).with_name("generalization.json")
+DEFAULT_CONFIG = Path(__file__).parent / "configs" / "generalization.json"
 SPEC_FILE = "generalization_spec.json"
 JOB_RESULT = "job_result.json"
 RESULT_ENTRIES = ("runs", "scripted", "ilc", "summary.json", "summary.md", SPEC_FILE)
@@ -165,7 +168,7 @@ class GeneralizationConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "configuration") -> GeneralizationConfig:
-        known = {"description", "family", "base", "timesteps", "checkpoint_every", "learned",
+        known = {"description", "note", "family", "base", "timesteps", "checkpoint_every", "learned",
                  "hyperparameters", "scripted", "suites", "suite_limit", "fixed_trajectory", "workers"}
         unknown = sorted(set(d) - known)
         if unknown:
@@ -190,16 +193,8 @@ class GeneralizationConfig:
 
     @classmethod
     def read(cls, path: str | Path) -> GeneralizationConfig:
-        p = Path(path)
-        try:
-            data = json.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise FileNotFoundError(f"configuration file {str(p)!r} does not exist") from None
-        except json.JSONDecodeError as e:
-            raise ValueError(f"configuration file {str(p)!r} is not valid JSON: {e}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"configuration file {str(p)!r} must hold a JSON object")
-        return cls.from_dict(data, source=str(p))
+        """The file with its ``extends`` chain resolved (agents.config_layers)."""
+        return cls.from_dict(load_layered(path), source=str(path))
 
     def agent_hyperparameters(self, group: LearnedGroup) -> dict[str, Any]:
         """The group's configuration as a dict: the agent's defaults, the file's section, then the
@@ -259,7 +254,7 @@ def _suite_conditions(suite: str, limit: int | None) -> tuple[list[Any], list[di
 
 
 def _scripted_job(job: dict[str, Any]) -> dict[str, Any]:
-    from experiments.evaluate import scripted_result
+    from agents.suite_evaluation import scripted_result
     from hydro_env.scenarios import make_scenario
 
     suites = {}
@@ -286,8 +281,8 @@ def _ilc_job(job: dict[str, Any]) -> dict[str, Any]:
 def _learned_job(job: dict[str, Any]) -> dict[str, Any]:
     from agents.evaluation import RunEvaluator
     from agents.selection import FINAL_MODEL, SELECTED_MODEL, CheckpointSelection, select_checkpoint
+    from agents.suite_evaluation import condition_result
     from agents.training import SNAPSHOT_DIR, train
-    from experiments.evaluate import condition_result
     from hydro_env.curriculum import WideningCurriculum
     from hydro_env.scenarios import make_scenario
 
@@ -357,7 +352,7 @@ def _az(results: list[dict[str, Any]]) -> np.ndarray:
 
 def aggregate_one(results: list[dict[str, Any]], base: list[dict[str, Any]] | None) -> dict[str, Any]:
     """experiments.evaluate.aggregate plus the win rate against ``base`` (same conditions)."""
-    from experiments.evaluate import aggregate
+    from agents.suite_evaluation import aggregate
 
     agg: dict[str, Any] = aggregate(results)
     agg["win_rate"] = None if base is None else float(np.mean(_az(results) < _az(base)))

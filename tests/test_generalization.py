@@ -173,9 +173,12 @@ def test_committed_benchmarks_still_match_their_configuration(results: str) -> N
     from experiments.generalization import SPEC_FILE, GeneralizationConfig
 
     out = ROOT / "results" / results
-    config = ROOT / "experiments" / f"{results}.json"  # results/NAME was run from experiments/NAME.json
+    config = ROOT / "experiments" / "configs" / f"{results}.json"  # results/NAME was run from NAME.json
     spec = json.loads((out / SPEC_FILE).read_text())
     assert json.loads(json.dumps(GeneralizationConfig.read(config).spec())) == spec
+    # the summary records the file it was run from by its path then (experiments/NAME.json before the
+    # configurations moved to experiments/configs/): its name, not its folder, must match
+    assert Path(json.loads((out / "summary.json").read_text())["meta"]["config"]).name == config.name
 
 
 def test_evaluate_run_serves_any_scenario_of_the_same_scales(family_run: Path) -> None:
