@@ -8,6 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from experiments.env_docs import PAGE, render
+from hydro_env.env import HydroServoEnv
+
 REPO = Path(__file__).resolve().parent.parent
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 SOURCES = sorted(p for d in ("hydro_env", "agents", "experiments", "tests") for p in (REPO / d).rglob("*.py"))
@@ -42,3 +45,62 @@ def test_tests_cited_in_code_exist():
     missing = [(str(s.relative_to(REPO)), m) for s in SOURCES
                for m in CITED_TEST.findall(s.read_text(encoding="utf-8")) if not (REPO / m).exists()]
     assert not missing
+
+
+README_MAX_LINES = 250  # a guide, as the anchors' READMEs are (issue 28); the studies live in docs/
+HEADING = re.compile(r"^#{1,6} +(.+?) *$", re.MULTILINE)
+FENCED = re.compile(r"^```.*?^```", re.MULTILINE | re.DOTALL)
+
+
+def _slug(heading: str) -> str:
+    """The anchor GitHub and MkDocs both give a heading of words, spaces, hyphens and punctuation."""
+    text = re.sub(r"[^\w\- ]", "", heading.replace("`", "").strip().lower())
+    return re.sub(r"[\s-]+", "-", text).strip("-")
+
+
+def test_readme_is_a_guide_of_at_most_250_lines():
+    n = len((REPO / "README.md").read_text(encoding="utf-8").splitlines())
+    assert n <= README_MAX_LINES, f"README.md has {n} lines (at most {README_MAX_LINES})"
+
+
+def test_readme_links_resolve_with_their_anchors():
+    text = FENCED.sub("", (REPO / "README.md").read_text(encoding="utf-8"))
+    bad = []
+    for target, anchor in re.findall(r"\]\(([^)#\s]*)(?:#([^)\s]*))?\)", text):
+        if "://" in target:
+            continue
+        path = (REPO / target) if target else REPO / "README.md"
+        if not path.exists():
+            bad.append(f"{target} (no such file)")
+        elif anchor and path.suffix == ".md":
+            slugs = {_slug(h) for h in HEADING.findall(FENCED.sub("", path.read_text(encoding="utf-8")))}
+            if anchor not in slugs:
+                bad.append(f"{target}#{anchor} (no such heading)")
+    assert not bad, f"README.md links to {bad}"
+
+
+def test_readme_holds_the_leaderboard_markers_once_in_order():
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    start, end = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
+    assert text.count(start) == 1 and text.count(end) == 1, "one leaderboard block, between its two markers"
+    assert text.index(start) < text.index(end)
+
+
+def test_every_docs_page_is_in_the_site_nav():
+    nav = set(re.findall(r":\s*([\w./-]+\.md)\s*$", (REPO / "mkdocs.yml").read_text(encoding="utf-8"),
+                         re.MULTILINE))
+    pages = {p.name for p in (REPO / "docs").glob("*.md")}
+    assert not pages - nav, f"docs pages missing from mkdocs.yml's nav: {sorted(pages - nav)}"
+    assert "index.md" in nav  # the README, served as the home page by docs/hooks/repo_links.py
+
+
+def test_environment_page_is_the_env_docstring():
+    assert PAGE.read_text(encoding="utf-8") == render(), \
+        "docs/environment.md differs from HydroServoEnv's docstring: run python -m experiments.env_docs"
+
+
+def test_environment_page_refuses_a_docstring_without_gymnasium_sections(monkeypatch):
+    doc = HydroServoEnv.__doc__
+    monkeypatch.setattr(HydroServoEnv, "__doc__", doc.replace("## Rewards", "## Reward"))
+    with pytest.raises(ValueError, match=r"lacks the section\(s\) \['Rewards'\]"):
+        render()
