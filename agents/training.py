@@ -18,7 +18,11 @@ agents.selection). The rules:
   length and keeps its ``t`` column counting from the header's ``t_start``;
 - ``resume`` of a finished run (``model.zip`` at or past the budget) returns that model and writes
   nothing; ``resume`` of a folder without ``config.json`` raises before creating anything;
-- stale temporary files (``*.tmp``) of an interrupted write are removed when a run starts.
+- stale temporary files (``*.tmp``) of an interrupted write are removed when a run starts;
+- the folder is claimed (agents.output_folder: ``owner.json`` names the run's identity) once the
+  settings are valid and locked while the run writes: a second process is refused with the
+  holder's pid, and the folder of another job (an evaluation's, say) is refused, not mixed with;
+  the stale temporaries are removed under the lock, so never a live writer's.
 
 ``load_run`` (and its thin wrapper ``load_agent``) refuses a model whose recorded observation
 layout, channel, agent period or scenario differs from the environment it is loaded for (a
@@ -47,6 +51,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.monitor import Monitor
 
 from agents.hyperparams import LATER_FIELDS, ResidualSACConfig, SACConfig, check_int
+from agents.output_folder import LOCK_FILE, FolderLockedError, claim_folder, held_by
 from agents.residual import ResidualEnv
 from agents.sac import AGENT_KINDS, AgentKind, agent_kind, config_differences, make_agent, saved_backend
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
@@ -64,6 +69,9 @@ SELECTION_FILE = "selection.json"       # agents.selection's record and the mode
 SELECTED_MODEL = "selected_model.zip"
 RUN_ENTRIES = ("config.json", FINAL_MODEL, "monitor.csv", "checkpoints", "tb", SNAPSHOT_DIR,
                SELECTION_FILE, SELECTED_MODEL)
+TRAIN_JOB = "train"                     # the job named in a run folder's owner.json
+# a run folder's entries before owner.json existed: the run's and the result a benchmark wrote beside it
+RUN_LEGACY = (*RUN_ENTRIES, "job_result.json")
 
 
 class RunFileError(ValueError):
@@ -521,7 +529,8 @@ def latest_checkpoint(directory: Path, identity: dict[str, Any] | None = None
 
 def remove_stale_temporaries(out: Path) -> list[Path]:
     """Temporary files of an interrupted atomic write (``.NAME.XXXX.tmp``, or ``.tmp.zip`` where SB3
-    added its suffix) in the run folder and its checkpoints."""
+    added its suffix) in the run folder and its checkpoints. Call it only under the folder's lock
+    (train does): another process's live temporary file would be among them."""
     stale = []
     for d in (out, out / "checkpoints", out / SNAPSHOT_DIR):
         if d.is_dir():
@@ -599,6 +608,9 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out = {str(out)!r} is an existing file; a run directory is wanted")
+    if (pid := held_by(out)) is not None:  # before the folder's contents are judged: they are changing
+        raise FolderLockedError(f"{out} is in use by process {pid} (it holds {out / LOCK_FILE}): wait "
+                                "until it ends, or choose another folder")
     if resume and not (out / "config.json").exists():
         raise FileNotFoundError(f"resume: {out} holds no run (no config.json); start the run without "
                                 "resume")
@@ -620,78 +632,81 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
         if diffs:
             raise RunMismatchError(f"resume: this run differs from the one in {out}: " + "; ".join(diffs))
     identity = {"config_hash": run.identity(), "seed": int(seed)}
-    for name in present:  # --overwrite, once the new run's settings are known to be valid
-        p = out / name
-        shutil.rmtree(p) if p.is_dir() else p.unlink()
-    out.mkdir(parents=True, exist_ok=True)
-    if old is None or old.timesteps != run.timesteps:
-        atomic_write_json(out / "config.json", run.to_dict())  # first: the folder is this run's
-    for f in remove_stale_temporaries(out):
-        warnings.warn(f"removed {f}, left by an interrupted write", stacklevel=2)
-    target = timesteps if stop_at is None else min(stop_at, timesteps)
-    final = out / FINAL_MODEL
-    tb = str(out / "tb") if tensorboard else None
-    ckpt_dir = out / "checkpoints"
-    monitor_path = out / "monitor.csv"
-
-    if resume and final.exists():
-        done_model = _load_model(kind, cfg.algo, final, env=env, tensorboard_log=tb)
-        _check_model_matches(done_model, run, final)
-        if done_model.num_timesteps >= target:
-            return done_model  # finished: leave model.zip (and the rest) as it is
-
-    found = None
-    if resume:
-        found = latest_checkpoint(ckpt_dir, identity)
-        keep = set() if found is None else {found[1].name, found[2].name,
-                                            f"checkpoint_{found[0]}.json"}
-        foreign = [f for f in _checkpoint_files(ckpt_dir) if f.name not in keep]
-        for f in foreign:
-            f.unlink()
-        if foreign:
-            warnings.warn(f"resume: deleted {len(foreign)} checkpoint file(s) of another run or older "
-                          f"than the one resumed, in {ckpt_dir}", stacklevel=2)
-    _drop_snapshots_after(out, 0 if found is None else found[0])
-    monitored: Monitor | None = None
+    # once the settings are valid: the folder is this process's while it trains (a second process is
+    # refused with this one's pid); --overwrite deletes the earlier run here, under the lock
+    claim = claim_folder(out, TRAIN_JOB, identity, overwrite=overwrite, resume=resume, legacy=RUN_LEGACY,
+                         adopt_legacy=True)
     try:
-        if found is not None:
-            step, model_path, buf_path = found
-            record = _read_record(ckpt_dir / f"checkpoint_{step}.json")
-            t_start = _rollback_monitor(monitor_path, record)
-            monitored = Monitor(env, str(monitor_path), override_existing=False)
-            monitored.t_start = t_start  # t keeps counting from the header's t_start
-            model = _load_model(kind, cfg.algo, model_path, env=monitored, tensorboard_log=tb)
-            _check_model_matches(model, run, model_path)
-            if model.num_timesteps != step:
-                raise RunFileError(f"{model_path} holds {model.num_timesteps} steps, its record {step}")
-            _load_buffer(model, buf_path)
-        else:
-            if resume and (ckpt_dir.exists() or monitor_path.exists()):
-                warnings.warn(f"resume: no checkpoint of this run in {ckpt_dir}: restarting at step 0",
-                              stacklevel=2)
-            monitored = Monitor(env, str(monitor_path), override_existing=True)
-            model = make_agent(agent, monitored, seed=seed, config=cfg, tensorboard_log=tb)
-            diffs = config_differences(model, cfg)
-            if diffs:  # a setting that did not reach the model (the bug of mutable module constants)
-                raise RuntimeError("the model does not hold its configuration: " + "; ".join(diffs))
-        model.run_identity = identity  # saved with every checkpoint and the final model
-        done = model.num_timesteps
-        if target > done:
-            for name in (SELECTION_FILE, SELECTED_MODEL):
-                (out / name).unlink(missing_ok=True)
-            callbacks: list[BaseCallback] = [AtomicCheckpoint(
-                ckpt_dir, checkpoint_every, identity, monitored, monitor_path,
-                snapshot_dir=out / SNAPSHOT_DIR if snapshots else None)]
-            if curriculum is not None:  # the width of this step before learn's first reset
-                widen = CurriculumCallback(env, family, curriculum)
-                widen.apply(done)
-                callbacks.append(widen)
-            model.learn(total_timesteps=target - done, reset_num_timesteps=found is None,
-                        callback=CallbackList(callbacks), progress_bar=progress_bar)
-        if stop_at is None or stop_at >= timesteps:
-            save_model_atomic(model, final)
-    except BaseException:
-        if monitored is not None:  # a refused or interrupted run leaves no open log file behind
-            monitored.close()
-        raise
-    return model
+        if old is None or old.timesteps != run.timesteps:
+            atomic_write_json(out / "config.json", run.to_dict())  # first: the folder is this run's
+        for f in remove_stale_temporaries(out):
+            warnings.warn(f"removed {f}, left by an interrupted write", stacklevel=2)
+        target = timesteps if stop_at is None else min(stop_at, timesteps)
+        final = out / FINAL_MODEL
+        tb = str(out / "tb") if tensorboard else None
+        ckpt_dir = out / "checkpoints"
+        monitor_path = out / "monitor.csv"
+
+        if resume and final.exists():
+            done_model = _load_model(kind, cfg.algo, final, env=env, tensorboard_log=tb)
+            _check_model_matches(done_model, run, final)
+            if done_model.num_timesteps >= target:
+                return done_model  # finished: leave model.zip (and the rest) as it is
+
+        found = None
+        if resume:
+            found = latest_checkpoint(ckpt_dir, identity)
+            keep = set() if found is None else {found[1].name, found[2].name,
+                                                f"checkpoint_{found[0]}.json"}
+            foreign = [f for f in _checkpoint_files(ckpt_dir) if f.name not in keep]
+            for f in foreign:
+                f.unlink()
+            if foreign:
+                warnings.warn(f"resume: deleted {len(foreign)} checkpoint file(s) of another run or older "
+                              f"than the one resumed, in {ckpt_dir}", stacklevel=2)
+        _drop_snapshots_after(out, 0 if found is None else found[0])
+        monitored: Monitor | None = None
+        try:
+            if found is not None:
+                step, model_path, buf_path = found
+                record = _read_record(ckpt_dir / f"checkpoint_{step}.json")
+                t_start = _rollback_monitor(monitor_path, record)
+                monitored = Monitor(env, str(monitor_path), override_existing=False)
+                monitored.t_start = t_start  # t keeps counting from the header's t_start
+                model = _load_model(kind, cfg.algo, model_path, env=monitored, tensorboard_log=tb)
+                _check_model_matches(model, run, model_path)
+                if model.num_timesteps != step:
+                    raise RunFileError(f"{model_path} holds {model.num_timesteps} steps, its record {step}")
+                _load_buffer(model, buf_path)
+            else:
+                if resume and (ckpt_dir.exists() or monitor_path.exists()):
+                    warnings.warn(f"resume: no checkpoint of this run in {ckpt_dir}: restarting at step 0",
+                                  stacklevel=2)
+                monitored = Monitor(env, str(monitor_path), override_existing=True)
+                model = make_agent(agent, monitored, seed=seed, config=cfg, tensorboard_log=tb)
+                diffs = config_differences(model, cfg)
+                if diffs:  # a setting that did not reach the model (the bug of mutable module constants)
+                    raise RuntimeError("the model does not hold its configuration: " + "; ".join(diffs))
+            model.run_identity = identity  # saved with every checkpoint and the final model
+            done = model.num_timesteps
+            if target > done:
+                for name in (SELECTION_FILE, SELECTED_MODEL):
+                    (out / name).unlink(missing_ok=True)
+                callbacks: list[BaseCallback] = [AtomicCheckpoint(
+                    ckpt_dir, checkpoint_every, identity, monitored, monitor_path,
+                    snapshot_dir=out / SNAPSHOT_DIR if snapshots else None)]
+                if curriculum is not None:  # the width of this step before learn's first reset
+                    widen = CurriculumCallback(env, family, curriculum)
+                    widen.apply(done)
+                    callbacks.append(widen)
+                model.learn(total_timesteps=target - done, reset_num_timesteps=found is None,
+                            callback=CallbackList(callbacks), progress_bar=progress_bar)
+            if stop_at is None or stop_at >= timesteps:
+                save_model_atomic(model, final)
+        except BaseException:
+            if monitored is not None:  # a refused or interrupted run leaves no open log file behind
+                monitored.close()
+            raise
+        return model
+    finally:
+        claim.release()

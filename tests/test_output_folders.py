@@ -223,3 +223,82 @@ def test_two_fresh_starts_at_once_one_is_refused(tmp_path):
             if p.poll() is None:
                 os.kill(p.pid, signal.SIGKILL)
             p.wait()
+
+
+# ----------------------------------------------------------------------------- train's run folders
+TRAIN = ["--agent", "sac-residual", "--scenario", "example3", "--no-progress",
+         "--scenario-set", "duration=1.0", "--scenario-set", "steady_window=[0.5, 1.0]",
+         "--set", "learning_starts=50", "--set", "batch_size=32"]
+
+
+def _train_process(out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "experiments.train", *TRAIN, "--out", str(out), *extra],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_until_held(out: Path, proc: subprocess.Popen) -> None:
+    deadline = time.monotonic() + 180
+    while held_by(out) != proc.pid:
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert time.monotonic() < deadline, "the training process never took the folder's lock"
+        time.sleep(0.1)
+
+
+def test_two_resumes_of_one_run_at_once_the_second_is_refused_and_a_killed_run_resumes(tmp_path):
+    """Issue 29 defect 2: both exited 0 and monitor.csv held every episode after the checkpoint twice."""
+    from experiments import train as train_cli
+
+    d = tmp_path / "run"
+    train_cli.main([*TRAIN, "--out", str(d), "--timesteps", "200", "--checkpoint-every", "100"])
+    first = _train_process(d, "--resume", "--timesteps", "1000000", "--checkpoint-every", "0")
+    try:
+        _wait_until_held(d, first)
+        second = subprocess.run([sys.executable, "-m", "experiments.train", *TRAIN, "--out", str(d),
+                                 "--resume", "--timesteps", "1000000"], cwd=ROOT, capture_output=True,
+                                text=True, timeout=300)
+        assert second.returncode == 2
+        assert f"in use by process {first.pid}" in second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1, second.stderr
+    finally:
+        os.kill(first.pid, signal.SIGKILL)
+        first.communicate()
+    train_cli.main([*TRAIN, "--out", str(d), "--resume", "--timesteps", "300"])  # no stale lock
+    rows = (d / "monitor.csv").read_text().splitlines()[2:]
+    assert len(rows) == 3 and sum(int(r.split(",")[1]) for r in rows) == 300  # 100-step episodes, once each
+
+
+def test_two_fresh_runs_into_one_folder_at_once_one_is_refused_with_the_others_pid(tmp_path):
+    d = tmp_path / "run"
+    procs = [_train_process(d, "--timesteps", "1000000", "--checkpoint-every", "0") for _ in range(2)]
+    try:
+        deadline = time.monotonic() + 300
+        while all(p.poll() is None for p in procs):
+            assert time.monotonic() < deadline, "neither process was refused"
+            time.sleep(0.1)
+        loser = next(p for p in procs if p.poll() is not None)
+        winner = next(p for p in procs if p is not loser)
+        err = loser.stderr.read()
+        assert loser.returncode == 2 and winner.poll() is None, err
+        assert f"in use by process {winner.pid}" in err
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+            p.communicate()
+
+
+def test_train_refuses_an_evaluation_folder_instead_of_mixing_files(tmp_path, capsys):
+    from experiments import train as train_cli
+
+    owned, legacy = tmp_path / "eval", tmp_path / "old-eval"
+    with claim_folder(owned, "evaluate", {"suite": "envelope-v0"}):
+        (owned / "summary.json").write_text("{}")
+    legacy.mkdir()
+    for name in ("summary.json", "az_cdf.png"):
+        (legacy / name).write_text("x")
+    for d, why in ((owned, "another job's output"), (legacy, "files no train job wrote")):
+        before = sorted(p.name for p in d.iterdir())
+        with pytest.raises(SystemExit) as e:
+            train_cli.main([*TRAIN, "--out", str(d), "--timesteps", "100"])
+        assert e.value.code == 2 and why in capsys.readouterr().err
+        assert sorted(p.name for p in d.iterdir()) == before
