@@ -3,8 +3,10 @@ leaves a dangling reference otherwise)."""
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -104,3 +106,32 @@ def test_environment_page_refuses_a_docstring_without_gymnasium_sections(monkeyp
     monkeypatch.setattr(HydroServoEnv, "__doc__", doc.replace("## Rewards", "## Reward"))
     with pytest.raises(ValueError, match=r"lacks the section\(s\) \['Rewards'\]"):
         render()
+
+
+def _hook():
+    spec = importlib.util.spec_from_file_location("repo_links", REPO / "docs" / "hooks" / "repo_links.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_site_hook_serves_repository_files_and_leaves_broken_links_broken():
+    hook = _hook()
+    docs = REPO / "docs"
+    page = SimpleNamespace(file=SimpleNamespace(abs_src_path=str(docs / "envelope.md"),
+                                                src_uri="envelope.md"))
+    config = SimpleNamespace(docs_dir=str(docs))
+    md = ("[home](../README.md#install-and-quick-start) ![map](../results/envelope/envelope-v0/az_cdf.png) "
+          "[page](design.md) [gone](../results/no-such-file.png) [web](https://example.org/x.md)\n"
+          "```\n[in code](../README.md)\n```\n")
+    out = hook.on_page_markdown(md, page=page, config=config, files=None)
+    assert "[home](index.md#install-and-quick-start)" in out
+    assert "![map](repo/results/envelope/envelope-v0/az_cdf.png)" in out
+    assert "[page](design.md)" in out and "[web](https://example.org/x.md)" in out
+    assert "[gone](../results/no-such-file.png)" in out   # left for mkdocs --strict to refuse
+    assert "[in code](../README.md)" in out               # code blocks are not rewritten
+    # from the home page (the README at the repository's top), links into docs/ lose their prefix
+    home = SimpleNamespace(file=SimpleNamespace(abs_src_path=str(REPO / "README.md"), src_uri="index.md"))
+    out = hook.on_page_markdown("[env](docs/environment.md) [fig](results/bench.json)", page=home,
+                                config=config, files=None)
+    assert out == "[env](environment.md) [fig](repo/results/bench.json)"
