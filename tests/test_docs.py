@@ -135,3 +135,18 @@ def test_site_hook_serves_repository_files_and_leaves_broken_links_broken():
     out = hook.on_page_markdown("[env](docs/environment.md) [fig](results/bench.json)", page=home,
                                 config=config, files=None)
     assert out == "[env](environment.md) [fig](repo/results/bench.json)"
+
+
+# modules the docs already document while their issue builds them (issue 30); remove a name once it lands
+PENDING_MODULES = {"experiments.leaderboard"}
+RUN_MODULE = re.compile(r"python\s+-m\s+((?:hydro_env|agents|experiments)[\w.]*)")
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(REPO)))
+def test_modules_the_docs_run_exist(doc):
+    """A `python -m MODULE` of the project's packages in a page names a module that is there (a moved
+    or renamed job leaves a command that fails otherwise)."""
+    text = doc.read_text(encoding="utf-8")
+    cited = {m.rstrip(".") for m in RUN_MODULE.findall(text)}
+    missing = sorted(m for m in cited - PENDING_MODULES if importlib.util.find_spec(m) is None)
+    assert not missing, f"{doc.relative_to(REPO)} runs {missing}, which do not exist"
