@@ -1,11 +1,13 @@
 """Evaluate scripted controllers and trained agents on a frozen suite of the operating envelope.
 
     python -m experiments.evaluate --suite envelope-v0 --controller C1 --controller PID \
-        [--agent RUN_DIR ...] --out DIR [--backend process|ray] [--address auto|HOST:PORT]
+        [--agent RUN_DIR ...] --out DIR [--overwrite] [--backend process|ray] [--address auto|HOST:PORT]
 
 writes ``DIR/summary.json``, ``DIR/summary.md``, ``DIR/az_cdf.png`` and ``DIR/envelope_maps.png``
-(C1 and PID, when evaluated). One episode per condition, seeded with the condition's seed (its
-measurement noise); scripted controllers run through the compiled batch rollouts
+(C1 and PID, when evaluated). DIR belongs to one evaluation (``DIR/owner.json``, agents.output_folder):
+another configuration's or job's folder is refused unless ``--overwrite``, which deletes its files.
+One episode per condition, seeded with the condition's seed (its measurement noise); scripted
+controllers run through the compiled batch rollouts
 (:func:`agents.rollout.rollout`, bit-identical to the controller run as a policy), two at a time on
 threads (the kernels release the GIL); agents through their residual environment on the condition,
 one job per run directory, dispatched through ``experiments.backend`` (``--backend process``, the
@@ -43,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from agents.evaluation import episode_metrics as episode_metrics
+from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.suite_evaluation import (  # re-exported: other scripts and tests import them from here
     AGGREGATE_KEYS,
     FAIL_ERROR_SCALES,
@@ -176,9 +179,14 @@ def write_outputs(summary: dict[str, Any], out: Path, meta: dict[str, Any], figu
     return written
 
 
+EVALUATE_JOB = "evaluate"
+# the files an evaluation wrote before owner.json recorded its configuration
+EVALUATE_ENTRIES = ("summary.json", "summary.md", "run.json", "az_cdf.png", "envelope_maps.png")
+
+
 def main(argv: list[str] | None = None) -> int:
     from experiments.backend import add_backend_arguments, backend_from_args
-    from experiments.cli import out_dir_arg
+    from experiments.cli import OutPathError, check_out_dir, int_arg
 
     p = argparse.ArgumentParser(prog="python -m experiments.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("--suite", required=True, choices=SUITES)
@@ -186,11 +194,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="a scripted controller (repeatable)")
     p.add_argument("--agent", action="append", default=[], metavar="RUN_DIR",
                    help="a trained run's directory (repeatable)")
-    p.add_argument("--out", required=True, type=out_dir_arg)
-    p.add_argument("--workers", type=int, default=2,
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--overwrite", action="store_true",
+                   help="delete the output of another evaluation (or job) in --out first")
+    p.add_argument("--workers", type=int_arg(1, 256), default=2,
                    help="threads for the scripted rollouts, and workers for the agents' jobs")
     p.add_argument("--no-figures", action="store_true")
-    p.add_argument("--limit", type=int, default=None, metavar="N",
+    p.add_argument("--limit", type=int_arg(1), default=None, metavar="N",
                    help="only the suite's first N conditions (a smoke run)")
     add_backend_arguments(p, workers=None)
     args = p.parse_args(argv)
@@ -198,13 +208,21 @@ def main(argv: list[str] | None = None) -> int:
         backend = backend_from_args(args)
     except ValueError as e:
         p.error(str(e))
-    if args.limit is not None and args.limit < 1:
-        p.error(f"--limit {args.limit} is outside the allowed range [1, inf)")
     if not args.controller and not args.agent:
         p.error("give at least one --controller or --agent")
     for run_dir in args.agent:
         if not (Path(run_dir) / "config.json").is_file():
             p.error(f"--agent {run_dir!r}: no config.json there (not a run directory)")
+    # what the folder's files depend on (the workers and backend do not change them); checked now,
+    # claimed (created, locked) only once the evaluation has its results
+    owner = Owner(EVALUATE_JOB, {"suite": args.suite, "controllers": list(args.controller),
+                                 "agents": [str(Path(r).resolve()) for r in args.agent],
+                                 "limit": args.limit, "figures": not args.no_figures})
+    try:
+        out = check_out_dir(args.out, option="--out", create=False)
+        check_folder(out, owner, overwrite=args.overwrite, legacy=EVALUATE_ENTRIES)
+    except (OutPathError, OutputFolderError) as e:
+        p.exit(2, f"{p.prog}: error: {e}\n")
     t0, c0 = time.perf_counter(), time.process_time()
     summary = evaluate_suite(args.suite, args.controller, args.agent, args.workers, args.limit,
                              backend=backend if args.agent else None)
@@ -214,11 +232,17 @@ def main(argv: list[str] | None = None) -> int:
             "load_average": load_avg, "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
             "python": platform.python_version(), "suite": args.suite,
             "seeds": "each condition's own (suite file)", "backend": backend.name}
-    written = write_outputs(summary, args.out, meta, figures=not args.no_figures)
+    try:
+        claim = claim_folder(out, owner.job, owner.identity, overwrite=args.overwrite,
+                             legacy=EVALUATE_ENTRIES)
+    except OutputFolderError as e:  # another process claimed it while this one evaluated
+        p.exit(2, f"{p.prog}: error: {e}\n")
+    with claim:
+        written = write_outputs(summary, out, meta, figures=not args.no_figures)
     for n, a in summary["aggregate"].items():
         print(f"{n:>12}: median Az {a['median_Az']:.3g} m, cvar10 {a['cvar10_Az']:.3g} m, "
               f"failure rate {a['failure_rate']:.3f}, violation rate {a['violation_rate']:.3f}")
-    print(f"wrote {', '.join(written)} to {args.out} in {meta['wall_s']:.1f} s")
+    print(f"wrote {', '.join(written)} to {out} in {meta['wall_s']:.1f} s")
     return 0
 
 

@@ -302,3 +302,71 @@ def test_train_refuses_an_evaluation_folder_instead_of_mixing_files(tmp_path, ca
             train_cli.main([*TRAIN, "--out", str(d), "--timesteps", "100"])
         assert e.value.code == 2 and why in capsys.readouterr().err
         assert sorted(p.name for p in d.iterdir()) == before
+
+
+# ----------------------------------------------------------------------------- evaluate
+EV_SHORT = {"duration": 0.6, "steady_window": (0.1, 0.6)}
+
+
+@pytest.fixture
+def two_conditions(monkeypatch):
+    import experiments.evaluate as ev
+    from hydro_env import suites
+
+    scs = [s.with_overrides(**EV_SHORT) for s in suites.load("envelope-v0")[:2]]
+    data = suites.load_data("envelope-v0")
+    monkeypatch.setattr(ev, "load", lambda name: scs)
+    monkeypatch.setattr(ev, "load_data", lambda name: {**data, "conditions": data["conditions"][:2]})
+    return ev
+
+
+def test_evaluate_refuses_another_controllers_folder_and_overwrite_leaves_no_stale_figure(
+        tmp_path, two_conditions, capsys):
+    """Issue 29 defect 1: PID's summary.json ended beside C1's az_cdf.png and envelope_maps.png."""
+    ev = two_conditions
+    out = tmp_path / "ev"
+    c1 = ["--suite", "envelope-v0", "--controller", "C1", "--out", str(out)]
+    assert ev.main(c1) == 0
+    assert ev.main(c1) == 0  # the same evaluation again: its own files, rewritten
+    before = (out / "summary.json").read_bytes()
+    pid = ["--suite", "envelope-v0", "--controller", "PID", "--no-figures", "--out", str(out)]
+    with pytest.raises(SystemExit) as e:
+        ev.main(pid)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and len(err.splitlines()) == 1
+    assert str(out) in err and '["C1"]' in err and '["PID"]' in err
+    assert (out / "summary.json").read_bytes() == before
+    assert ev.main([*pid, "--overwrite"]) == 0
+    assert set(json.loads((out / "summary.json").read_text())["aggregate"]) == {"PID"}
+    assert not (out / "az_cdf.png").exists() and not (out / "envelope_maps.png").exists()
+
+
+def test_evaluate_refuses_a_run_folder_and_a_legacy_evaluation_without_overwrite(tmp_path, capsys):
+    import experiments.evaluate as ev
+
+    run = tmp_path / "run"
+    with claim_folder(run, "train", {"seed": 0}):
+        (run / "config.json").write_text("{}")
+    legacy = tmp_path / "old"
+    legacy.mkdir()
+    (legacy / "summary.json").write_text("{}")
+    for d, why in ((run, "another job's output"), (legacy, "earlier evaluate output")):
+        with pytest.raises(SystemExit) as e:
+            ev.main(["--suite", "envelope-v0", "--controller", "C1", "--out", str(d)])
+        assert e.value.code == 2 and why in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--controller", "C1", "--limit", "0"], "--limit: 0 is outside the allowed range [1, inf)"),
+    (["--controller", "C1", "--workers", "0"], "--workers: 0 is outside the allowed range [1, 256]"),
+    ([], "give at least one --controller or --agent"),
+])
+def test_a_refused_evaluate_creates_no_out_folder(tmp_path, capsys, argv, msg):
+    """Issue 29 defect 7: each of these left an empty --out."""
+    import experiments.evaluate as ev
+
+    out = tmp_path / "new" / "ev"
+    with pytest.raises(SystemExit) as e:
+        ev.main(["--suite", "envelope-v0", *argv, "--out", str(out)])
+    assert e.value.code == 2 and msg in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
