@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -290,3 +292,303 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, float]:
             "cvar10_Az": cvar(az, 0.1),
             "failure_rate": float(np.mean([r["failed"] for r in results])),
             "violation_rate": float(np.mean([r["violated"] for r in results]))}
+
+
+# ----------------------------------------------------------------------------- the public API
+class PolicyError(ValueError):
+    """A policy or suite :func:`evaluate` cannot score; the one-line message names what is wrong."""
+
+
+@dataclass(frozen=True)
+class ResidualAgent:
+    """A residual agent with its base: it acts on the residual environment of the learned agent kind
+    ``agent`` (``agents.sac.AGENT_KINDS``: its channel) built with ``config`` (its hyperparameters:
+    base controller, observation, filter, ...; None: the kind's defaults). Exactly one of
+    ``policy`` (``act(obs) -> action``, or an SB3/SBX model) and ``make_policy`` (``env -> act``,
+    e.g. ``agents.integral_loop.IntegralLoop(k).policy``) is given."""
+
+    policy: Any = None
+    make_policy: Callable[[ResidualEnv], Callable[[np.ndarray], np.ndarray]] | None = None
+    agent: str = "sac-residual-ref"
+    config: Any = None
+
+    def __post_init__(self) -> None:
+        if (self.policy is None) == (self.make_policy is None):
+            raise PolicyError("ResidualAgent needs exactly one of policy (act(obs) -> action, or a model) "
+                              "and make_policy (env -> act)")
+        if self.make_policy is not None and not callable(self.make_policy):
+            raise PolicyError(f"ResidualAgent.make_policy = {self.make_policy!r} is not callable")
+
+
+class _Timed:
+    """``act`` with the wall time [ns] of each call recorded."""
+
+    def __init__(self, act: Callable[[np.ndarray], Any]) -> None:
+        self.act = act
+        self.ns: list[int] = []
+
+    def __call__(self, obs: np.ndarray) -> Any:
+        t0 = time.perf_counter_ns()
+        a = self.act(obs)
+        self.ns.append(time.perf_counter_ns() - t0)
+        return a
+
+
+def action_cost_us(ns: list[int] | np.ndarray) -> dict[str, float | int]:
+    """Median and p99 [µs] of per-action wall times [ns], and how many there were."""
+    a = np.asarray(ns, dtype=float) / 1000.0
+    if a.size == 0:
+        return {"median_us": math.nan, "p99_us": math.nan, "n": 0}
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "n": int(a.size)}
+
+
+def checked_action(a: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
+    """``a`` as a float32 array of the action space's ``shape``; PolicyError when it has another
+    size or a non-finite entry (a scalar is taken for a one-element action)."""
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise PolicyError(f"{where}: the action {a!r} is not numeric ({e})") from None
+    if arr.shape != shape and not (arr.shape == () and shape == (1,)):
+        raise PolicyError(f"{where}: the action has shape {arr.shape}, the action space {shape}")
+    if not np.all(np.isfinite(arr)):
+        raise PolicyError(f"{where}: the action {arr.tolist()!r} is not finite")
+    return arr.reshape(shape).astype(np.float32)
+
+
+def _checking(act: Callable[[np.ndarray], Any], shape: tuple[int, ...], name: str,
+              condition: str) -> Callable[[np.ndarray], np.ndarray]:
+    step = [0]
+
+    def checked(obs: np.ndarray) -> np.ndarray:
+        step[0] += 1
+        return checked_action(act(obs), shape, f"policy {name} on {condition}, action {step[0]}")
+
+    return checked
+
+
+def _model_act(model: Any) -> Callable[[np.ndarray], np.ndarray]:
+    """A deterministic SB3/SBX model (anything with ``predict``) as ``act(obs)``."""
+    return sb3_actor(model)
+
+
+def _check_model_space(model: Any, space: gym.spaces.Space, name: str, layout: str) -> None:
+    got = getattr(getattr(model, "observation_space", None), "shape", None)
+    if got != space.shape:
+        raise PolicyError(f"policy {name}: the model observes shape {got}, HydroServo-v0's {layout!r} "
+                          f"observation has {space.shape} (a model for another observation layout; a "
+                          "residual agent's model is scored through its run folder)")
+
+
+def load_model_zip(path: str | os.PathLike) -> Any:
+    """A model saved by SB3 or SBX's ``model.save``, loaded by the class that saved it (read from the
+    file's recorded policy class); PolicyError for a file that is not one."""
+    import json
+    import zipfile
+
+    p = Path(path)
+    try:
+        with zipfile.ZipFile(p) as z:
+            data = json.loads(z.read("data"))
+    except FileNotFoundError:
+        raise PolicyError(f"model file {str(p)!r} does not exist") from None
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as e:
+        raise PolicyError(f"{str(p)!r} is not a saved SB3/SBX model ({type(e).__name__}: {e})") from None
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    parts = module.split(".")
+    if len(parts) < 3 or parts[0] not in ("stable_baselines3", "sbx"):
+        raise PolicyError(f"{str(p)!r}: its policy class comes from {module!r}, not an SB3/SBX algorithm "
+                          "(a residual agent's model is scored through its run folder)")
+    import importlib
+
+    lib = importlib.import_module(parts[0])
+    cls = getattr(lib, parts[1].upper(), None)
+    if cls is None:
+        raise PolicyError(f"{str(p)!r}: no algorithm {parts[1].upper()!r} in {parts[0]}")
+    try:
+        return cls.load(p, device="cpu")
+    except Exception as e:  # noqa: BLE001 - a damaged file fails in zip, pickle or torch
+        raise PolicyError(f"{str(p)!r}: not loadable by {parts[0]}.{cls.__name__} "
+                          f"({type(e).__name__}: {e})") from None
+
+
+def import_callable(spec: str) -> Callable[..., Any]:
+    """``"package.module:function"`` -> the function; PolicyError naming what is missing."""
+    import importlib
+
+    module, sep, attr = spec.partition(":")
+    if not sep or not module or not attr:
+        raise PolicyError(f"{spec!r} is not of the form package.module:function")
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as e:
+        raise PolicyError(f"{spec!r}: module {module!r} does not import ({e})") from None
+    obj: Any = mod
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise PolicyError(f"{spec!r}: module {module!r} has no {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise PolicyError(f"{spec!r}: {attr!r} is not callable")
+    return obj
+
+
+def policy_kind(policy: Any) -> str:
+    """What :func:`evaluate` takes ``policy`` for: ``"scripted"`` (a registered controller name),
+    ``"run"`` (a run folder), ``"zip"`` (a model file), ``"import"`` (``pkg.module:function``),
+    ``"residual"`` (a ResidualAgent), ``"model"`` (an object with ``predict``) or ``"callable"``."""
+    from agents.controller import REGISTRY
+
+    if isinstance(policy, ResidualAgent):
+        return "residual"
+    if isinstance(policy, (str, os.PathLike)):
+        s = os.fspath(policy)
+        if s in REGISTRY and s != "zero":
+            return "scripted"
+        if Path(s).is_dir():
+            if not (Path(s) / "config.json").is_file():
+                raise PolicyError(f"{s!r} is a folder without config.json (not a run folder)")
+            return "run"
+        if s.endswith(".zip"):
+            if not Path(s).is_file():
+                raise PolicyError(f"model file {s!r} does not exist")
+            return "zip"
+        if ":" in s and not Path(s).exists():
+            return "import"
+        raise PolicyError(f"{s!r} is none of: a registered controller "
+                          f"({', '.join(c for c in REGISTRY if c != 'zero')}), a run folder, a model .zip, "
+                          "a package.module:function")
+    if hasattr(policy, "predict") and hasattr(policy, "observation_space"):
+        return "model"
+    if callable(policy):
+        return "callable"
+    raise PolicyError(f"policy {policy!r} is none of: a callable act(obs) -> action, an SB3/SBX model, a "
+                      "model .zip, a run folder, a registered controller name, a ResidualAgent, a "
+                      "package.module:function")
+
+
+def _env_episode(act: Callable[[np.ndarray], np.ndarray], sc: Scenario, seed: int,
+                 observation: str) -> dict[str, Any]:
+    """One episode of ``act`` on HydroServo-v0 on ``sc``: the suite result."""
+    env = gym.make("HydroServo-v0", scenario=sc, observation=observation)
+    try:
+        obs, _ = env.reset(seed=seed)
+        ts, es, us = [], [], []
+        status = STATUS_OK
+        while True:
+            obs, _, terminated, truncated, info = env.step(act(obs))
+            ts.append(info["t"])
+            es.append(info["error"])
+            us.append(info["u"])
+            if terminated or truncated:
+                if terminated:
+                    status = 2 if info.get("termination") == "constraint" else 1
+                break
+    finally:
+        env.close()
+    m = episode_metrics(np.array(ts), np.array(es), np.array(us), sc, status == 2)
+    return suite_result(m, status, sc)
+
+
+def _default_name(policy: Any, kind: str) -> str:
+    if kind in ("scripted", "run", "zip", "import"):
+        return os.fspath(policy)
+    if kind == "residual":
+        return f"residual:{policy.agent}"
+    return getattr(policy, "__name__", type(policy).__name__)
+
+
+def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None, limit: int | None = None,
+             observation: str = "full", time_actions: bool = True,
+             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Score ``policy`` on every condition of ``suite`` (its first ``limit``), one episode each with the
+    condition's seed, judged as the suite summaries are (:func:`suite_result`, :func:`aggregate`).
+
+    ``policy`` is any of: a callable ``act(obs) -> action`` on HydroServo-v0's observation (layout
+    ``observation``: "full" or "deployable"), an SB3/SBX model or the path of its ``.zip`` (acting on
+    the same observation), a run folder (its selected model on its own residual env,
+    :class:`RunEvaluator`), a registered scripted controller name (the compiled rollout), a
+    :class:`ResidualAgent` (an agent with its base), or a ``"package.module:function"`` string
+    naming a callable. Returns the suite summary's schema with one row ``name`` (default: the
+    policy's): ``{"suite", "conditions": [{"id", "scenario", "results": {name: ...}}], "aggregate":
+    {name: ...}}`` plus ``"action_cost"`` (median and p99 µs of its calls, when ``time_actions`` and
+    the policy runs from Python; a scripted controller's compiled loop is not timed here).
+
+    A wrong-shaped or non-finite action, a model for another observation layout, an unknown suite or
+    a policy of none of these kinds raise :class:`PolicyError` with a one-line message.
+    ``progress(done, total)`` is called after each condition."""
+    from hydro_env.observation import OBSERVATION_LAYOUTS
+    from hydro_env.suites import SUITES, load, load_data
+
+    if suite not in SUITES:
+        raise PolicyError(f"suite = {suite!r} is not one of {list(SUITES)}")
+    if observation not in OBSERVATION_LAYOUTS:
+        raise PolicyError(f"observation = {observation!r} is not one of {list(OBSERVATION_LAYOUTS)}")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise PolicyError(f"limit = {limit!r} must be an integer in [1, inf) or None")
+    kind = policy_kind(policy)
+    label = _default_name(policy, kind) if name is None else name
+    scenarios, conditions = load(suite)[:limit], load_data(suite)["conditions"][:limit]
+    timers: list[_Timed] = []
+
+    def timed(act: Callable[[np.ndarray], Any]) -> Callable[[np.ndarray], Any]:
+        if not time_actions:
+            return act
+        timers.append(_Timed(act))
+        return timers[-1]
+
+    results = []
+    if kind == "scripted":
+        for i, (sc, c) in enumerate(zip(scenarios, conditions)):
+            results.append(scripted_result(os.fspath(policy), sc, int(c["seed"])))
+            if progress is not None:
+                progress(i + 1, len(scenarios))
+    elif kind == "run":
+        run = RunEvaluator(os.fspath(policy))
+        run.act = timed(run.act)
+        for i, (sc, c) in enumerate(zip(scenarios, conditions)):
+            results.append(condition_result(run.evaluate(sc, [int(c["seed"])])[0], sc))
+            if progress is not None:
+                progress(i + 1, len(scenarios))
+    elif kind == "residual":
+        from agents.sac import agent_config
+        from agents.training import residual_env
+
+        cfg = agent_config(policy.agent) if policy.config is None else policy.config
+        fixed = None if policy.policy is None else (
+            _model_act(policy.policy) if hasattr(policy.policy, "predict") else policy.policy)
+        for i, (sc, c) in enumerate(zip(scenarios, conditions)):
+            env = residual_env(policy.agent, sc, cfg)
+            try:
+                act = fixed if fixed is not None else policy.make_policy(env)
+                act = _checking(timed(act), env.action_space.shape, label, sc.name)
+                (m,) = evaluate_policy(env, act, [int(c["seed"])])
+            finally:
+                env.close()
+            results.append(condition_result(m, sc))
+            if progress is not None:
+                progress(i + 1, len(scenarios))
+    else:
+        probe = gym.make("HydroServo-v0", scenario=scenarios[0], observation=observation)
+        space, a_shape = probe.observation_space, probe.action_space.shape
+        probe.close()
+        if kind == "import":
+            act = import_callable(os.fspath(policy))
+        elif kind in ("zip", "model"):
+            model = load_model_zip(policy) if kind == "zip" else policy
+            _check_model_space(model, space, label, observation)
+            act = _model_act(model)
+        else:
+            act = policy
+        base = timed(act)
+        for i, (sc, c) in enumerate(zip(scenarios, conditions)):
+            results.append(_env_episode(_checking(base, a_shape, label, sc.name), sc, int(c["seed"]),
+                                        observation))
+            if progress is not None:
+                progress(i + 1, len(scenarios))
+    ns = [t for tm in timers for t in tm.ns]
+    return {"suite": suite,
+            "conditions": [{"id": c["id"], "scenario": scenario_record(sc, c), "results": {label: r}}
+                           for sc, c, r in zip(scenarios, conditions, results)],
+            "aggregate": {label: aggregate(results)},
+            "action_cost": action_cost_us(ns) if ns else None}
