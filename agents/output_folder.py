@@ -42,6 +42,7 @@ import hashlib
 import json
 import os
 import shutil
+import time
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -242,36 +243,46 @@ class ClaimedFolder:
         self.release()
 
 
-def _lock(path: Path, owner: Owner) -> int:
+def _lock(path: Path, owner: Owner, wait_s: float = 0.0) -> int:
     lock_path = path / LOCK_FILE
     fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)  # no O_TRUNC: the holder's pid stays readable
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as e:
-        os.close(fd)
-        if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-            raise FolderLockedError(f"{path} is in use by process {_read_pid(lock_path)} (it holds "
-                                    f"{lock_path}); wait until it ends, or choose another folder") from None
-        raise
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            break
+        except OSError as e:
+            if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                os.close(fd)
+                raise
+            if time.monotonic() >= deadline:
+                os.close(fd)
+                pid = _read_pid(lock_path)
+                raise FolderLockedError(f"{path} is in use by process {pid} (it holds {lock_path}); wait "
+                                        "until it ends, or choose another folder") from None
+            time.sleep(0.05)
     os.ftruncate(fd, 0)
     os.write(fd, f"{os.getpid()} {owner.job}\n".encode("ascii", errors="replace"))
     return fd
 
 
 def claim_folder(folder: str | os.PathLike, job: str, identity: dict[str, Any], *, overwrite: bool = False,
-                 resume: bool = False, legacy: Collection[str] = (), adopt_legacy: bool = False
-                 ) -> ClaimedFolder:
+                 resume: bool = False, legacy: Collection[str] = (), adopt_legacy: bool = False,
+                 wait_s: float = 0.0) -> ClaimedFolder:
     """Check, create, lock and record ``folder`` for ``job`` of ``identity`` (see the module docstring).
     Use it as a context manager (or call ``release()``); raises OutputFolderError (FolderLockedError
-    where another process holds the folder) with one line, having created nothing."""
+    where another process holds the folder) with one line, having created nothing. ``wait_s``: how
+    long to wait for another holder to finish (for jobs whose processes share a folder and take
+    turns writing it, as tune's workers of one study)."""
     owner = Owner(job, identity)
     path = Path(folder)
-    check_folder(path, owner, overwrite=overwrite, resume=resume, legacy=legacy, adopt_legacy=adopt_legacy)
+    check_folder(path, owner, overwrite=overwrite, resume=resume, legacy=legacy, adopt_legacy=adopt_legacy,
+                 probe_lock=wait_s <= 0)
     made = _missing_parents(path)
     path.mkdir(parents=True, exist_ok=True)
     fd: int | None = None
     try:
-        fd = _lock(path, owner)
+        fd = _lock(path, owner, wait_s)
         # again under the lock: another process may have claimed or written the folder meanwhile
         plan = check_folder(path, owner, overwrite=overwrite, resume=resume, legacy=legacy,
                             adopt_legacy=adopt_legacy, probe_lock=False)

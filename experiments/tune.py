@@ -2,7 +2,7 @@
 
     python -m experiments.tune --agent sac-residual-ref (--scenario mismatch | --family NAME) --trials 20 \\
         --timesteps 6000 --storage sqlite:///out/tune/study.db --out out/tune [--seeds 2] \\
-        [--backend process|ray] [--workers 2] [--study-name NAME] [--eval-seeds 2]
+        [--backend process|ray] [--workers 2] [--study-name NAME] [--eval-seeds 2] [--overwrite]
 
 - **Family**: with ``--family NAME`` (hydro_env.families.FAMILY_NAMES) every training episode draws
   a new scenario, the agents observe the "deployable" layout (no time, no reference phase), and the
@@ -23,6 +23,11 @@
   ``--out``.
 - **Output**: ``DIR/best_hyperparams.json`` in the format of ``experiments.train --hyperparams`` (and of
   the benchmarks' ``--hyperparams``), and ``DIR/trials.json`` with every trial.
+- **Identity**: a study records what its trials measure (:func:`study_identity`: agent, scenario or
+  family, budget, SAC backend, seeds, base hyperparameters) in the storage and in ``DIR/owner.json``
+  (agents.output_folder); a study or ``--out`` of another agent or budget is refused (``--overwrite``
+  deletes another study's ``--out`` and its default journal), so that trials of two budgets never
+  share a study. The processes of one study share ``--out`` and take turns writing its files.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
 from experiments.cli import OutPathError, add_algo_argument, check_out_dir, int_arg, seed_arg, with_algo
 from hydro_env.atomic import atomic_write_json
@@ -41,6 +47,10 @@ from hydro_env.atomic import atomic_write_json
 TUNE_EVAL_SEED0 = 20_000      # evaluation seeds of tuning: apart from the benchmark's 10000...
 DEFAULT_TRAIN_SEED0 = 100     # training seeds of tuning: apart from the benchmark's 0-4
 STORAGE_TIMEOUT_S = 5         # an RDB server that does not answer is refused after this
+TUNE_JOB = "tune"
+TUNE_ENTRIES = ("study.log", "best_hyperparams.json", "trials.json")  # a folder's before owner.json
+IDENTITY_ATTR = "identity"    # the study's user attribute that records what its trials measure
+WRITE_WAIT_S = 60.0           # processes of one study take turns writing its --out
 
 
 def suggest(trial: Any, agent: str) -> dict[str, Any]:
@@ -169,6 +179,45 @@ def _finished(study: Any) -> int:
     return sum(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in study.get_trials(deepcopy=False))
 
 
+def study_identity(name: str, spec: dict[str, Any]) -> dict[str, Any]:
+    """What a study's trials measure: its agent, scenario or family, budget, SAC backend and the
+    rest of the objective (seeds, evaluations, base hyperparameters, scenario overrides). Not the
+    number of trials, the workers or the sampler's startup: a study may grow and be shared."""
+    sections = spec["sections"] or {}
+    algo = (sections.get(spec["agent"]) or {}).get("algo", "sb3")
+    return {"study_name": name, "algo": algo, **spec}
+
+
+def check_study(storage: Any, url: str, name: str, identity: dict[str, Any]) -> None:
+    """Refuse (ValueError, one line) a study ``name`` in ``storage`` that measures something else than
+    ``identity`` or that records no identity but holds trials (an older one: unverifiable)."""
+    import optuna
+
+    try:
+        study = optuna.load_study(study_name=name, storage=storage)
+    except KeyError:
+        return  # no such study yet
+    recorded = study.user_attrs.get(IDENTITY_ATTR)
+    if recorded is None:
+        n = len(study.get_trials(deepcopy=False))
+        if n:
+            raise ValueError(f"study {name!r} in {url} holds {n} trials but records no identity (agent, "
+                             "budget, backend): choose another --study-name or --out")
+        return
+    diffs = Owner(TUNE_JOB, identity).differences(Owner(TUNE_JOB, recorded))
+    if diffs:
+        raise ValueError(f"study {name!r} in {url} measures another configuration ({'; '.join(diffs)}): "
+                         "choose another --study-name or --out")
+
+
+def _inside(url: str, out: Path) -> bool:
+    """Whether the storage file of ``url`` (journal:PATH, sqlite:///PATH) lies in ``out``."""
+    for prefix in ("journal:", "sqlite:///"):
+        if url.startswith(prefix):
+            return Path(url[len(prefix):]).absolute().is_relative_to(out.absolute())
+    return False
+
+
 def best_hyperparams(study: Any, agent: str) -> dict[str, dict[str, Any]]:
     """The best trial's overrides in the ``--hyperparams`` file format."""
     return {agent: study.best_trial.user_attrs["config"]}
@@ -199,36 +248,52 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     help="a hyperparameter file whose values are the base of every trial")
     ap.add_argument("--quick", action="store_true", help="short episodes (3 s), for smoke tests")
     ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--overwrite", action="store_true",
+                    help="delete the output (and the default journal's study) of another study in --out")
     add_backend_arguments(ap, workers=1)
     add_algo_argument(ap)
     a = ap.parse_args(argv)
     if (a.scenario is None) == (a.family is None):
         ap.error("give exactly one of --scenario NAME or --family NAME")
-    try:
+    try:  # every input before the folder or a storage is touched: a refused call creates nothing
         backend = backend_from_args(a)
-        out = check_out_dir(a.out)
-        storage_url = a.storage or f"journal:{out / 'study.log'}"  # default: a journal in --out
-        storage = open_storage(storage_url)
-    except (ValueError, OutPathError) as e:
-        ap.error(str(e))
-    sections = None
-    if a.hyperparams is not None:
-        from agents.hyperparams import read_hyperparams_file
+        out = check_out_dir(a.out, create=False)
+        sections = None
+        if a.hyperparams is not None:
+            from agents.hyperparams import read_hyperparams_file
 
-        sections = read_hyperparams_file(a.hyperparams, sorted(AGENT_KINDS))
-    try:
+            sections = read_hyperparams_file(a.hyperparams, sorted(AGENT_KINDS))
         sections = with_algo(sections, a.algo, [a.agent]) if a.algo else sections
-    except ValueError as e:
+    except (ValueError, OSError) as e:  # OutPathError is a ValueError
         ap.error(str(e))
-    import optuna
-
     name = a.study_name or f"{a.agent}-{a.scenario or a.family}"
-    optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True)
     overrides = {"duration": 3.0, "steady_window": (1.5, 3.0)} if a.quick else {}
     spec = {"agent": a.agent, "scenario": a.scenario, "family": a.family, "timesteps": a.timesteps,
             "sections": sections,
             "train_seeds": [a.seed0 + i for i in range(a.seeds)], "eval_seeds": a.eval_seeds,
             "evaluations": a.evaluations, "scenario_overrides": overrides}
+    owner = Owner(TUNE_JOB, study_identity(name, spec))
+    storage_url = a.storage or f"journal:{out / 'study.log'}"  # default: a journal in --out
+    later = _inside(storage_url, out)  # a storage file in --out is opened once --out exists
+    try:
+        check_folder(out, owner, overwrite=a.overwrite, legacy=TUNE_ENTRIES)
+        storage = None if later else open_storage(storage_url)
+        if storage is not None:
+            check_study(storage, storage_url, name, owner.identity)
+        # created, cleared (--overwrite) and recorded here; released while the trials run, so that
+        # other processes of this study (same --out, shared storage) can take part
+        claim_folder(out, TUNE_JOB, owner.identity, overwrite=a.overwrite, legacy=TUNE_ENTRIES,
+                     wait_s=WRITE_WAIT_S).release()
+        if storage is None:
+            storage = open_storage(storage_url)
+            check_study(storage, storage_url, name, owner.identity)
+    except ValueError as e:  # OutputFolderError is a ValueError
+        ap.error(str(e))
+    import optuna
+
+    study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True)
+    if IDENTITY_ATTR not in study.user_attrs:
+        study.set_user_attr(IDENTITY_ATTR, owner.identity)
     jobs = [{"worker": w, "storage": storage_url, "study_name": name, "trials": a.trials,
              "sampler_seed": w, "startup": a.startup_trials, "spec": spec}
             for w in range(backend.workers)]
@@ -242,17 +307,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               "family": a.family, "objective": "mean evaluation Az (m) over training seeds", "spec": spec,
               "trials": trials}
     complete = [t for t in trials if t["state"] == "COMPLETE"]
-    if complete:
-        best = best_hyperparams(study, a.agent)
-        atomic_write_json(out / "best_hyperparams.json", best)
-        result["best"] = {"value": study.best_value, "hyperparams": best}
-        print(f"best trial {study.best_trial.number}: mean Az {study.best_value:.3e} m; "
-              f"wrote {out / 'best_hyperparams.json'}")
-    else:
-        print("no trial completed (all pruned or failed): no best_hyperparams.json", file=sys.stderr)
-    atomic_write_json(out / "trials.json", result)
+    try:
+        claim = claim_folder(out, TUNE_JOB, owner.identity, legacy=TUNE_ENTRIES, wait_s=WRITE_WAIT_S)
+    except OutputFolderError as e:  # another job took the folder while the trials ran
+        ap.exit(2, f"{ap.prog}: error: {e}\n")
+    with claim:
+        if complete:
+            best = best_hyperparams(study, a.agent)
+            atomic_write_json(out / "best_hyperparams.json", best)
+            result["best"] = {"value": study.best_value, "hyperparams": best}
+            print(f"best trial {study.best_trial.number}: mean Az {study.best_value:.3e} m; "
+                  f"wrote {out / 'best_hyperparams.json'}")
+        else:
+            print("no trial completed (all pruned or failed): no best_hyperparams.json", file=sys.stderr)
+        atomic_write_json(out / "trials.json", result)
     return result
-
 
 if __name__ == "__main__":
     os.environ.setdefault("OMP_NUM_THREADS", "1")

@@ -370,3 +370,48 @@ def test_a_refused_evaluate_creates_no_out_folder(tmp_path, capsys, argv, msg):
         ev.main(["--suite", "envelope-v0", *argv, "--out", str(out)])
     assert e.value.code == 2 and msg in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
+
+
+# ----------------------------------------------------------------------------- tune
+TUNE = ["--scenario", "example3", "--trials", "1", "--evaluations", "1", "--eval-seeds", "1",
+        "--startup-trials", "1", "--quick"]
+
+
+def test_tune_refuses_another_agents_or_budgets_study_in_its_out_or_storage(tmp_path, capsys):
+    """Issue 29 defect 4: another agent's study overwrote best_hyperparams.json; another --timesteps
+    extended the study (trials of 200 and 300 steps in one)."""
+    pytest.importorskip("optuna")
+    from experiments.tune import main as tune
+
+    out, db = tmp_path / "tune", f"sqlite:///{tmp_path / 'studies.db'}"
+    tune(["--agent", "sac", *TUNE, "--timesteps", "20", "--storage", db, "--out", str(out)])
+    best = (out / "best_hyperparams.json").read_bytes()
+    assert json.loads((out / OWNER_FILE).read_text())["identity"]["timesteps"] == 20
+    for argv, what in [(["--agent", "sac-residual", "--timesteps", "20", "--out", str(out)],
+                        'agent: "sac" there, "sac-residual" now'),
+                       (["--agent", "sac", "--timesteps", "30", "--out", str(out)],
+                        "timesteps: 20 there, 30 now"),
+                       # a new --out, the same study in the shared storage: the study's record refuses
+                       (["--agent", "sac", "--timesteps", "30", "--storage", db, "--out", str(tmp_path / "b")],
+                        "study 'sac-example3'")]:
+        with pytest.raises(SystemExit) as e:
+            tune([*TUNE, *argv])
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert e.value.code == 2 and what in err, err
+    assert (out / "best_hyperparams.json").read_bytes() == best
+    assert not (tmp_path / "b").exists()
+    import optuna
+
+    assert len(optuna.load_study(study_name="sac-example3", storage=db).trials) == 1
+
+
+def test_tune_with_a_bad_storage_creates_no_out(tmp_path, capsys):
+    """Issue 29 defect 7: --storage bogus://x left an empty --out."""
+    pytest.importorskip("optuna")
+    from experiments.tune import main as tune
+
+    out = tmp_path / "new" / "tune"
+    with pytest.raises(SystemExit) as e:
+        tune(["--agent", "sac", *TUNE, "--timesteps", "20", "--storage", "bogus://x", "--out", str(out)])
+    assert e.value.code == 2 and "bogus://x" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
