@@ -203,6 +203,10 @@ class ResidualEnv(gym.Wrapper):
         self.last_block = self._trace[:0]
         self._prev_a = 0.0
         self._u_base = 0.0
+        # agents.supervisor's seam: (blend b, a controller, brake) makes the block apply (1 - b) u_max a
+        # + b u_controller on pure SAC, the controller run on every measurement; a brake of +-1 applies
+        # +-u_max for the step instead, on any channel, the controller beside it (None: as above)
+        self.fallback: tuple[float, ScriptedController, float] | None = None
 
     @property
     def observation_fields(self) -> tuple[str, ...]:
@@ -268,10 +272,16 @@ class ResidualEnv(gym.Wrapper):
         normals = env.block_normals(self.hold)
         k0 = env.step_index
         held0 = self.c1.held_periods
+        code, ctrl, settings = CHANNEL_CODE[self.channel], self.c1, self._block_settings
+        if self.fallback is not None and (code == 2 or self.fallback[2] != 0.0):  # agents.supervisor's
+            b, ctrl, brake = self.fallback
+            code, settings = 3, (float(b), *settings[1:])
+            if brake != 0.0:
+                applied = float(brake)
         status, n, rsum, u, u_req = _residual_block(
-            CHANNEL_CODE[self.channel], applied, self.hold, k0, c.model_args, c.episode_args,
+            code, applied, self.hold, k0, c.model_args, c.episode_args,
             self._sim_args, normals,
-            (self.c1.params, self.c1.state, self.c1.nominal, self.c1.held), self._block_settings,
+            (ctrl.params, ctrl.state, ctrl.nominal, ctrl.held), settings,
             self._d, self._scratch, self._trace, self._reward_k)
         if self.reward_error_scales != 1.0:  # the same periods, on the rescaled error
             rsum = self._rescaled_reward_sum(k0, n)
@@ -340,6 +350,9 @@ def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, no
         if channel == 2:
             u_base = 0.0
             u_req = a * u_max
+        elif channel == 3:  # pure SAC blended with C1's command (agents.supervisor), b = settings[0]
+            u_base = controller_step(KIND_C1, meas, nominal, cparams, cstate, dt, held)
+            u_req = (1.0 - authority) * (a * u_max) + authority * u_base
         else:
             for i in range(meas.shape[0]):  # not shaped[:] = meas, whose shape check compiles
                 shaped[i] = meas[i]        # numba's string formatting (3-5 s on a cold cache)
