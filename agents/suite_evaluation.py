@@ -35,6 +35,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from agents.controller import CONTROLLERS, make_controller
@@ -44,6 +45,7 @@ from agents.evaluation import (
     FAIL_REFERENCE_FRACTION,
     RESULT_KEYS,
     RunEvaluator,
+    action_cost_us,
     aggregate,
     condition_result,
     is_failed,
@@ -52,6 +54,7 @@ from agents.evaluation import (
     scripted_result,
     suite_result,
 )
+from agents.policy import ScriptedPolicy
 from agents.rollout import rollout
 from hydro_env.scenario import Scenario
 from hydro_env.suites import SUITES, load, load_data
@@ -59,8 +62,8 @@ from hydro_env.validation import check_choice
 
 __all__ = ["AGGREGATE_KEYS", "FAIL_ERROR_SCALES", "FAIL_REFERENCE_FRACTION", "RESULT_KEYS", "SCRIPTED",
            "SPEED_CONTROLLERS", "JobMapper", "agent_job", "agent_results", "aggregate", "condition_result",
-           "evaluate_suite", "is_failed", "reference_peak", "scenario_record", "scripted_result",
-           "suite_result", "summary_markdown", "time_suite_scripted", "suite_conditions"]
+           "evaluate_suite", "is_failed", "reference_peak", "scenario_record", "scripted_action_cost",
+           "scripted_result", "suite_result", "summary_markdown", "time_suite_scripted", "suite_conditions"]
 
 SCRIPTED = tuple(c for c in CONTROLLERS if c != "zero")
 # the speed figure's set (issue 10): the paper's controllers and the PID
@@ -164,6 +167,30 @@ def time_suite_scripted(suite: str = "envelope-v0", controllers: tuple[str, ...]
     return {"suite_scripted_s": wall, "suite_scripted_cpu_s": cpu, "suite": suite,
             "controllers": list(controllers), "conditions": len(summary["conditions"]),
             "workers": workers, "load_average": load_average()}
+
+
+def scripted_action_cost(name: str, sc: Scenario, seed: int, steps: int = 2000) -> dict[str, float | int]:
+    """The wall time of one command of scripted controller ``name``, called from Python on the
+    measurements of its own closed loop on HydroServo-v0 (``steps`` periods of ``sc``): median and
+    p99 [µs] (:func:`agents.evaluation.action_cost_us`). It counts the call's dispatch, as a policy
+    pays it; inside the compiled batch rollout the law costs less."""
+    env = gym.make("HydroServo-v0", scenario=sc)
+    try:
+        policy = ScriptedPolicy(name, env)
+        base = env.unwrapped
+        env.reset(seed=seed)
+        policy.reset()
+        ns = []
+        for _ in range(steps):
+            t0 = time.perf_counter_ns()
+            u = policy.controller(base.sim.meas)
+            ns.append(time.perf_counter_ns() - t0)
+            _, _, terminated, truncated, _ = env.step(np.array([u / base.core.u_max], dtype=np.float32))
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    return action_cost_us(ns)
 
 
 # ----------------------------------------------------------------------------- summary.md
