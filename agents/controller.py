@@ -30,6 +30,7 @@ from agents.c1 import (
     c5_params,
 )
 from agents.c2 import N_C2_STATE, C2Params, c2_step
+from agents.mpc import N_MPC_STATE, MPCController, MPCParams, mpc_params, oracle_params
 from agents.pid import N_PID_STATE, PIDParams, pid_step
 from hydro_env.jit import njit
 from hydro_env.measurement import N_MEAS, measurement_finite
@@ -38,6 +39,7 @@ from hydro_env.scenarios import make_scenario
 from hydro_env.validation import check_choice, check_keywords, field_names
 
 KIND_C1, KIND_C2, KIND_PID, KIND_ZERO = range(4)
+KIND_OBJECT = -1  # a controller implemented as a Python object (ControllerEntry.factory), e.g. the MPC
 
 
 @njit
@@ -85,11 +87,34 @@ class ControllerEntry:
     make: Callable[..., Any] | None             # keywords -> a settings instance (with to_array())
     n_state: int                                # length of the law's state array
     scenario_gains: Callable[[Scenario], dict[str, Any]] | None = None  # defaults from the scenario
+    # (name, scenario, settings) -> a controller object (reset(), __call__(meas), state), for a law
+    # that is not a compiled kernel; kind is then KIND_OBJECT
+    factory: Callable[[str, Scenario, Any], Any] | None = None
 
 
 def _saturation_gains(sc: Scenario) -> dict[str, Any]:
     """C1-AW is told the scenario's saturation unless a gain says otherwise."""
     return {"u_sat": sc.u_max}
+
+
+def _input_limit(sc: Scenario) -> dict[str, Any]:
+    """The MPC's input bound is the scenario's saturation unless a setting says otherwise."""
+    return {"u_limit": sc.u_max}
+
+
+def _mpc(name: str, sc: Scenario, cfg: MPCParams) -> MPCController:
+    """The MPC on the nominal plant without friction and with its own valve lag setting (the
+    scenario's fidelity options are not told), C1-AW as the fallback."""
+    model = sc.plant.replace(valve_bandwidth_hz=cfg.valve_bandwidth_hz, coulomb_force=0.0, stribeck_force=0.0,
+                             viscous_friction=0.0)
+    return MPCController(name, KIND_OBJECT, cfg, model.to_array(), sc.disturbance.to_array(), False,
+                         sc.control_period, sc.plant.to_array(), make_controller("C1-AW", sc))
+
+
+def _mpc_oracle(name: str, sc: Scenario, cfg: MPCParams) -> MPCController:
+    """The MPC told the condition's true plant and disturbance signals: a reference, not deployable."""
+    return MPCController(name, KIND_OBJECT, cfg, sc.true_plant.to_array(), sc.disturbance.to_array(), True,
+                         sc.control_period, sc.plant.to_array(), make_controller("C1-AW", sc), oracle=True)
 
 
 REGISTRY: dict[str, ControllerEntry] = {
@@ -101,6 +126,9 @@ REGISTRY: dict[str, ControllerEntry] = {
     "PID": ControllerEntry(KIND_PID, PIDParams, PIDParams, N_PID_STATE),
     "zero": ControllerEntry(KIND_ZERO, None, None, 1),
     "C1-AW": ControllerEntry(KIND_C1, C1Params, c1_aw_params, N_C1_STATE, _saturation_gains),
+    "MPC": ControllerEntry(KIND_OBJECT, MPCParams, mpc_params, N_MPC_STATE, _input_limit, _mpc),
+    "MPC-oracle": ControllerEntry(KIND_OBJECT, MPCParams, oracle_params, N_MPC_STATE, _input_limit,
+                                  _mpc_oracle),
 }
 CONTROLLERS = tuple(REGISTRY)
 
@@ -142,11 +170,11 @@ class ScriptedController:
 
 
 def make_controller(name: str, scenario: str | Scenario = "example1", **gains: object
-                    ) -> ScriptedController:
+                    ) -> ScriptedController | MPCController:
     """``name`` in CONTROLLERS, for the scenario's nominal plant and control period.
 
     Keywords override the controller's parameters (the fields of its REGISTRY entry's settings:
-    C1Params, C2Params or PIDParams).
+    C1Params, C2Params, PIDParams or MPCParams). An entry with a factory gives its object (the MPC).
     """
     entry = REGISTRY[check_choice("controller", name, tuple(REGISTRY))]
     check_keywords(f"{name} gain", gains, field_names(entry.settings) if entry.settings else [])
@@ -160,4 +188,6 @@ def make_controller(name: str, scenario: str | Scenario = "example1", **gains: o
     if not isinstance(cfg, entry.settings):
         raise TypeError(f"REGISTRY[{name!r}].make returned {type(cfg).__name__}, "
                         f"not {entry.settings.__name__}")
+    if entry.factory is not None:
+        return entry.factory(name, sc, cfg)
     return ScriptedController(name, entry.kind, cfg.to_array(), entry.n_state, nom, dt, cfg)

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.controller import CONTROLLERS, ScriptedController, make_controller
+from agents.mpc import MPCController
 from hydro_env.env import HydroServoEnv
 
 
@@ -23,14 +24,14 @@ class ScriptedPolicy:
     number of episodes without carrying a controller state from one into the next.
     """
 
-    def __init__(self, controller: ScriptedController | str, env: gym.Env) -> None:
+    def __init__(self, controller: ScriptedController | MPCController | str, env: gym.Env) -> None:
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
             raise TypeError(f"ScriptedPolicy needs a HydroServo-v0 env, got {type(base).__name__}")
         self.env = base
-        if not isinstance(controller, (str, ScriptedController)):
+        if not isinstance(controller, (str, ScriptedController, MPCController)):
             raise TypeError(f"controller = {controller!r} is refused; accepted: a name in "
-                            f"{list(CONTROLLERS)} or a ScriptedController")
+                            f"{list(CONTROLLERS)}, a ScriptedController or an MPCController")
         self.controller = (make_controller(controller, base.scenario)
                            if isinstance(controller, str) else controller)
         self._episode: int | None = None  # env.episode_count when the controller was last reset

@@ -8,11 +8,23 @@ noise stream when the normals come from the environment's generator (:func:`env_
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from agents.controller import ScriptedController, controller_step
-from hydro_env.core import CoreArrays, EpisodeSpec, KernelModel, SimArrays, control_step, new_sim, observe
+from agents.mpc import MPCController
+from hydro_env.core import (
+    CoreArrays,
+    EpisodeSpec,
+    KernelModel,
+    SimArrays,
+    control_step,
+    new_sim,
+    observe,
+    observe_sim,
+    step_sim,
+)
 from hydro_env.dynamics import X_P1, X_P2, X_V, X_Y
 from hydro_env.jit import njit
 from hydro_env.measurement import M_F1, M_F2, M_YD
@@ -77,6 +89,7 @@ class Trajectory:
     status: int
     n_steps: int
     controller: str
+    stats: dict[str, Any] | None = None  # a controller object's own figures (MPCController.stats())
 
     def __getitem__(self, col: int) -> np.ndarray:
         return self.log[: self.n_steps + 1, col]
@@ -98,19 +111,52 @@ def env_normals(sc: Scenario, n_steps: int, seed: int | None) -> np.ndarray:
     return normals
 
 
-def rollout(controller: ScriptedController, sc: Scenario, *, seed: int | None = 0,
+def rollout(controller: ScriptedController | MPCController, sc: Scenario, *, seed: int | None = 0,
             y0: float | None = None, duration: float | None = None) -> Trajectory:
-    """Run ``controller`` on scenario ``sc`` from reset; returns the logged trajectory."""
+    """Run ``controller`` on scenario ``sc`` from reset; returns the logged trajectory.
+
+    A controller object (not a ScriptedController: the MPC) runs in a Python loop over the same
+    control_step kernel, saturation and noise stream; its ``stats()``, if any, land in ``stats``."""
     core = CoreArrays.from_scenario(sc, y0=y0)
     n_steps = core.n_steps if duration is None else int(round(duration / core.dt))
     controller.reset()
     normals = env_normals(sc, n_steps, seed)
     log = np.zeros((n_steps + 1, N_LOG))
     diag = np.zeros((n_steps + 1, controller.state.shape[0]))
+    if not isinstance(controller, ScriptedController):
+        status, n = _object_rollout(controller, core, n_steps, normals, log, diag)
+        stats = controller.stats() if hasattr(controller, "stats") else None
+        return Trajectory(log, diag, int(status), int(n), controller.name, stats)
     ctrl = (controller.kind, controller.params, controller.state, controller.nominal, controller.held)
     status, n = _rollout(ctrl, core.model_args, core.episode_args, tuple(new_sim(core.x0)), n_steps,
                          normals, log, diag)
     return Trajectory(log, diag, int(status), int(n), controller.name)
 
 
+@njit
+def _saturate(u_cmd, u_max):
+    return saturate(u_cmd, u_max)
+
+
+def _object_rollout(controller: Any, core: CoreArrays, n_steps: int, normals: np.ndarray, log: np.ndarray,
+                    diag: np.ndarray) -> tuple[int, int]:
+    """:func:`_rollout` for a controller object: the same kernels, called period by period."""
+    sim = new_sim(core.x0)
+    model, dt, u_max = core.model_args, core.dt, core.u_max
+    x, work, meas, out = sim.x, sim.work, sim.meas, sim.out
+    observe_sim(0.0, model, (x, work, normals[0], meas, out))
+    status = STATUS_OK
+    n = 0
+    u = u_cmd = 0.0
+    for k in range(n_steps):
+        t = k * dt
+        u_cmd = float(controller(meas))
+        u = _saturate(u_cmd, u_max)
+        _log_row(log, diag, k, t, x, meas, u, u_cmd, x[X_Y] - meas[M_YD], controller.state)
+        status = step_sim(t, u, *model, x, work, normals[k + 1], meas, out)
+        n = k + 1
+        if status != STATUS_OK:
+            break
+    _log_row(log, diag, n, n * dt, x, meas, u, u_cmd, x[X_Y] - meas[M_YD], controller.state)
+    return status, n
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.controller import CONTROLLERS, make_controller
+from agents.controller import CONTROLLERS, REGISTRY, make_controller
 from agents.pid import PS_INT, PIDParams
 from hydro_env.env import HydroServoEnv
 from hydro_env.measurement import M_DYD, M_V, M_Y, M_YD, MEASUREMENT_FIELDS, N_MEAS
@@ -43,7 +43,12 @@ def test_a_bad_measurement_channel_gives_a_finite_clipped_command(name, channel,
     assert math.isfinite(ctrl(meas0))
 
 
-@pytest.mark.parametrize("name", [n for n in CONTROLLERS if n != "zero"])
+# the compiled laws' gains; the MPC's bound is tested in tests/test_mpc.py (its filter averages the
+# alternating measurement below, so it is not driven into the limit)
+COMPILED = [n for n in CONTROLLERS if n != "zero" and REGISTRY[n].factory is None]
+
+
+@pytest.mark.parametrize("name", COMPILED)
 def test_huge_gains_saturate_at_u_limit(name, meas0):
     big = {"C2": {"k13": 1e300, "k12": 1e300}, "PID": {"kp": 1e300, "ki": 1e300, "kd": 1e300}}.get(
         name, {"k3": 1e300, "k2": 1e300})
@@ -97,7 +102,7 @@ def test_pid_u_limit_is_validated(value):
         PIDParams(u_limit=value)
 
 
-@pytest.mark.parametrize("name", [n for n in CONTROLLERS if n != "zero"])
+@pytest.mark.parametrize("name", COMPILED)
 def test_a_command_beyond_u_limit_is_clipped_to_it(name, meas0):
     """A 1 mV limit, far below what any law asks 5 mm off the reference: the command is +-1 mV."""
     ctrl = make_controller(name, "example3", u_limit=1e-3)

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 import hydro_env  # noqa: F401  (registers HydroServo-v0)
 from agents.c1 import C1Params
 from agents.c2 import C2Params
-from agents.controller import CONTROLLERS, make_controller
+from agents.controller import CONTROLLERS, REGISTRY, make_controller
 from agents.pid import PIDParams
 from hydro_env.bounds import OutputBounds, SineBound
 from hydro_env.disturbance import Disturbance
@@ -99,7 +99,7 @@ def test_unknown_controller_gain_lists_the_accepted_ones(name):
     with pytest.raises(TypeError, match=r"unknown .*\['foo'\].*accepted: \[") as info:
         make_controller(name, "example3", foo=1)
     if name != "zero":
-        cls = {"C2": C2Params, "PID": PIDParams}.get(name, C1Params)
+        cls = REGISTRY[name].settings
         assert all(f.name in str(info.value) for f in dataclasses.fields(cls) if f.name != "name")
 
 

@@ -1,0 +1,186 @@
+"""MPC and MPC-oracle on the frozen suites and the fixed trajectories (issue 31).
+
+    python -m experiments.mpc_suites --out results/mpc [--suite envelope-v0 ...] [--controller MPC ...]
+        [--fixed] [--limit N] [--workers 2] [--backend process|ray] [--cache DIR]
+
+One episode per condition, seeded with the condition's seed, through :func:`agents.rollout.rollout`
+(the controller object's Python loop over the simulation kernel; C1-AW through the compiled loop),
+scored as the suites score every controller (:func:`agents.evaluation.suite_result`). Each episode
+also records the MPC's own figures (:meth:`agents.mpc.MPCController.stats`: solve time percentiles,
+wall and thread CPU, sweeps, fallbacks). ``--fixed``: the fixed trajectories example3, mismatch and
+mismatch_valve with evaluation seeds 10000-10004.
+
+Writes ``OUT/summary.json`` (per condition and controller, the aggregates, the solve-time figures per
+suite, the wall time) and ``OUT/summary.md``; per-episode results are kept in ``--cache`` (default
+``/tmp/hydroservo-mpc-suites``) so that an interrupted run resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.controller import make_controller
+from agents.evaluation import AGGREGATE_KEYS, aggregate, episode_metrics, suite_result
+from agents.rollout import L_E, L_T, L_U, rollout
+from experiments.backend import Backend, add_backend_arguments, backend_from_args, run_jobs
+from hydro_env.atomic import atomic_write_json, atomic_write_text
+from hydro_env.scenarios import make_scenario
+from hydro_env.suites import SUITES, load, load_data
+
+CONTROLLERS = ("MPC", "MPC-oracle", "C1-AW")
+FIXED = ("example3", "mismatch", "mismatch_valve")
+FIXED_SEEDS = tuple(range(10000, 10005))
+
+
+def episode_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One episode: job = {"controller", "seed", and "suite" + "index" or "scenario"}."""
+    if "suite" in job:
+        sc = load(job["suite"])[job["index"]]
+    else:
+        sc = make_scenario(job["scenario"])
+    t0 = time.perf_counter()
+    tr = rollout(make_controller(job["controller"], sc), sc, seed=job["seed"])
+    wall = time.perf_counter() - t0
+    n = tr.n_steps
+    t, e, u = tr.log[1:n + 1, L_T], tr.log[1:n + 1, L_E], tr.log[:n, L_U]
+    res = suite_result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
+    return {**res, "status": tr.status, "episode_wall_s": wall, **(tr.stats or {})}
+
+
+def _jobs(suites: list[str], controllers: list[str], fixed: bool, limit: int | None) -> list[dict[str, Any]]:
+    jobs = []
+    for s in suites:
+        conds = load_data(s)["conditions"][:limit]
+        jobs += [{"controller": c, "suite": s, "index": i, "id": cond["id"], "seed": int(cond["seed"])}
+                 for c in controllers for i, cond in enumerate(conds)]
+    if fixed:
+        jobs += [{"controller": c, "scenario": name, "id": f"{name}/seed{seed}", "seed": seed}
+                 for c in controllers for name in FIXED for seed in FIXED_SEEDS]
+    return jobs
+
+
+def _job_file(cache: Path, job: dict[str, Any]) -> Path:
+    return cache / job["controller"] / (job["id"].replace("/", "__") + ".json")
+
+
+def cost_summary(results: list[dict[str, Any]]) -> dict[str, float]:
+    """Solve-time figures over episodes: the median of the episodes' medians, the largest p95, p99
+    and max (wall and thread CPU), the fallback and unconverged fractions of all periods."""
+    if not results or "periods" not in results[0]:
+        return {}
+    periods = sum(r["periods"] for r in results)
+    out: dict[str, float] = {"periods": periods}
+    for key in ("solve_ms", "solve_cpu_ms"):
+        out[f"{key}_median"] = float(np.median([r[f"{key}_median"] for r in results]))
+        for q in ("p95", "p99", "max"):
+            out[f"{key}_{q}_worst"] = float(max(r[f"{key}_{q}"] for r in results))
+        out[f"{key}_p99_median"] = float(np.median([r[f"{key}_p99"] for r in results]))
+    out["fallbacks"] = int(sum(r["fallbacks"] for r in results))
+    out["fallback_fraction"] = out["fallbacks"] / max(periods, 1)
+    out["not_converged_fraction"] = sum(r["not_converged"] for r in results) / max(periods, 1)
+    out["sweeps_mean"] = float(np.mean([r["sweeps_mean"] for r in results]))
+    out["sweeps_max"] = float(max(r["sweeps_max"] for r in results))
+    out["episode_wall_s_sum"] = float(sum(r["episode_wall_s"] for r in results))
+    return out
+
+
+def summarise(jobs: list[dict[str, Any]], results: list[dict[str, Any]]) -> dict[str, Any]:
+    groups: dict[str, dict[str, list[tuple[dict[str, Any], dict[str, Any]]]]] = {}
+    for job, r in zip(jobs, results):
+        g = job.get("suite", "fixed")
+        groups.setdefault(g, {}).setdefault(job["controller"], []).append((job, r))
+    out: dict[str, Any] = {}
+    for g, per in groups.items():
+        out[g] = {
+            "aggregate": {c: aggregate([r for _, r in rows]) for c, rows in per.items()},
+            "cost": {c: cost_summary([r for _, r in rows]) for c, rows in per.items()},
+            "conditions": {c: {job["id"]: r for job, r in rows} for c, rows in per.items()},
+        }
+    return out
+
+
+def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
+    lines = ["# MPC and MPC-oracle on the suites", "", f"Command: `{meta['command']}`  ",
+             f"Machine: {meta['machine']}; wall time {meta['wall_s']:.0f} s for {meta['episodes']} episodes "
+             f"({meta['workers']} workers), load average at the end {meta['load_average']}", ""]
+    for g, s in summary["groups"].items():
+        lines += [f"## {g}", "", "| controller | " + " | ".join(AGGREGATE_KEYS) + " |",
+                  "|---" * (len(AGGREGATE_KEYS) + 1) + "|"]
+        for c, a in s["aggregate"].items():
+            lines.append(f"| {c} | " + " | ".join(f"{a[k]:.3g}" for k in AGGREGATE_KEYS) + " |")
+        cost = {c: v for c, v in s["cost"].items() if v}
+        if cost:
+            lines += ["", "| controller | solve ms median (CPU) | p99 median (CPU) | worst p99 (CPU) | "
+                      "worst max (CPU) | fallbacks | unconverged | sweeps mean / max |", "|---" * 8 + "|"]
+            for c, v in cost.items():
+                lines.append(
+                    f"| {c} | {v['solve_ms_median']:.3f} ({v['solve_cpu_ms_median']:.3f}) | "
+                    f"{v['solve_ms_p99_median']:.3f} ({v['solve_cpu_ms_p99_median']:.3f}) | "
+                    f"{v['solve_ms_p99_worst']:.3f} ({v['solve_cpu_ms_p99_worst']:.3f}) | "
+                    f"{v['solve_ms_max_worst']:.1f} ({v['solve_cpu_ms_max_worst']:.1f}) | {v['fallbacks']} | "
+                    f"{100 * v['not_converged_fraction']:.2f} % | "
+                    f"{v['sweeps_mean']:.2f} / {v['sweeps_max']:.0f} |")
+        lines.append("")
+    lines += ["Solve time: the estimator, the linearisation and the QP of one period with the Python call, "
+              "per episode (median, p99, max over its periods), then over episodes; wall time and (in "
+              "brackets) the thread's CPU time, which leaves out the waits of a loaded machine. Az [m] over "
+              "the steady window (2-10 s), scored as `agents.evaluation.suite_result`.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--suite", action="append", choices=SUITES, default=None)
+    ap.add_argument("--controller", action="append", default=None)
+    ap.add_argument("--fixed", action="store_true", help="also the fixed trajectories, seeds 10000-10004")
+    ap.add_argument("--limit", type=int, default=None, help="the first N conditions of each suite")
+    ap.add_argument("--cache", default="/tmp/hydroservo-mpc-suites")
+    add_backend_arguments(ap)
+    a = ap.parse_args(argv)
+    suites = a.suite or list(SUITES)
+    controllers = a.controller or list(CONTROLLERS)
+    for c in controllers:
+        make_controller(c, "example3")  # an unknown name is refused before any job
+    backend: Backend = backend_from_args(a)
+    jobs = _jobs(suites, controllers, a.fixed, a.limit)
+    cache = Path(a.cache)
+    t0 = time.perf_counter()
+    done = [0]
+
+    def progress(job: dict[str, Any], r: dict[str, Any], reused: bool) -> None:
+        done[0] += 1
+        if done[0] % 20 == 0 or done[0] == len(jobs):
+            print(f"{done[0]}/{len(jobs)} episodes, {time.perf_counter() - t0:.0f} s", flush=True)
+
+    results = run_jobs(episode_job, jobs, backend, result_path=lambda j: _job_file(cache, j),
+                       on_result=progress)
+    wall = time.perf_counter() - t0
+    meta = {"command": "python -m experiments.mpc_suites " + " ".join(sys.argv[1:] if argv is None else argv),
+            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
+            "wall_s": wall, "episodes": len(jobs), "workers": backend.workers,
+            "load_average": [round(x, 2) for x in os.getloadavg()], "python": sys.version.split()[0]}
+    summary = {"meta": meta, "groups": summarise(jobs, results)}
+    out = Path(a.out)
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.md", markdown(summary, meta))
+    for g, s in summary["groups"].items():
+        for c, agg in s["aggregate"].items():
+            print(f"{g} {c}: median Az {agg['median_Az']:.3g} m, violations {agg['violation_rate']:.3f}, "
+                  f"failures {agg['failure_rate']:.3f}" + (
+                      f", solve median {s['cost'][c]['solve_cpu_ms_median']:.3f} ms CPU"
+                      if s["cost"][c] else ""))
+    print(f"wall {wall:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
