@@ -154,7 +154,9 @@ class RunEvaluator:
     amplitude [m] it recorded (not measured again on the new scenario). A scenario the run cannot
     serve (:func:`check_servable`) raises ValueError. ``model_file`` (inside the run folder) picks
     the model; by default it is the run's agent: ``selected_model.zip`` where the run chose a
-    checkpoint (agents.selection), else its final ``model.zip``.
+    checkpoint (agents.selection), else its final ``model.zip``. Where the run keeps a model's slim
+    policy only (``selected_policy.npz``, ``policy.npz``: agents.policy_file), that is loaded; it acts
+    as the full model does, bit for bit.
     """
 
     def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None) -> None:
@@ -214,8 +216,8 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
 def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int],
                  model_file: str | None = None) -> list[dict[str, Any]]:
     """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`; its
-    agent by default, or ``model_file``): per-seed metrics with at least ``Az``, ``Mz``,
-    ``violated`` and ``ended_early``."""
+    agent by default, or ``model_file``; a full model that is not kept is replaced by its slim
+    policy): per-seed metrics with at least ``Az``, ``Mz``, ``violated`` and ``ended_early``."""
     return RunEvaluator(run_dir, model_file).evaluate(scenario, seeds)
 
 

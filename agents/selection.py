@@ -29,9 +29,11 @@ from typing import Any
 import numpy as np
 
 from agents.hyperparams import check_int
+from agents.policy_file import slim_name
 from agents.training import (
     FINAL_MODEL,
     SELECTED_MODEL,
+    SELECTED_POLICY,
     SELECTION_FILE,
     SNAPSHOT_DIR,
     RunConfig,
@@ -120,8 +122,13 @@ def play_draws(run: Any, scenarios: list[Any], seeds: list[int], zero: bool = Fa
 
 def run_model_file(run_dir: str | os.PathLike) -> str:
     """The model file that is the run's agent: the selected one where the run holds a selection
-    record, else the final model."""
-    return SELECTED_MODEL if read_selection(run_dir) is not None else FINAL_MODEL
+    record, else the final model; the full model where it exists, else its slim policy
+    (agents.policy_file) where that exists (else the full model's name, which the loader reports
+    missing)."""
+    name = SELECTED_MODEL if read_selection(run_dir) is not None else FINAL_MODEL
+    if not (Path(run_dir) / name).is_file() and (Path(run_dir) / slim_name(name)).is_file():
+        return slim_name(name)
+    return name
 
 
 def read_selection(run_dir: str | os.PathLike) -> dict[str, Any] | None:
@@ -147,7 +154,7 @@ def select_checkpoint(run_dir: str | os.PathLike, selection: CheckpointSelection
     # train() deletes the record when the run trains further; a record without its budget is older
     if (done is not None and done.get("rule") == selection.to_dict()
             and done.get("timesteps", config.timesteps) == config.timesteps
-            and (run_dir / SELECTED_MODEL).is_file()):
+            and ((run_dir / SELECTED_MODEL).is_file() or (run_dir / SELECTED_POLICY).is_file())):
         return done
     if config.family is None:
         raise ValueError(f"run {str(run_dir)!r} was not trained on a family: there are no held-out draws "

@@ -28,7 +28,10 @@ agents.selection). The rules:
 layout, channel, agent period or scenario differs from the environment it is loaded for (a
 cross-scenario evaluation passes ``allow_scenario_mismatch=True``), and a model whose held
 hyperparameters differ from its ``config.json``. A corrupt run file raises ``RunFileError`` naming
-the file and what is wrong.
+the file and what is wrong. Where a run keeps only the slim policy of a model (agents.policy_file:
+``policy.npz`` for ``model.zip``, ``selected_policy.npz`` for ``selected_model.zip``), ``load_run``
+loads that (it acts deterministically, as the full model does, bit for bit); training on from it
+(``resume``) is refused: it needs the full checkpoint.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from agents.hyperparams import LATER_FIELDS, ResidualSACConfig, SACConfig, check_int
 from agents.output_folder import LOCK_FILE, FolderLockedError, claim_folder, held_by
+from agents.policy_file import PolicyFileError, SlimModel, read_policy, slim_name
 from agents.residual import ResidualEnv
 from agents.sac import AGENT_KINDS, AgentKind, agent_kind, config_differences, make_agent, saved_backend
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
@@ -67,8 +71,10 @@ FINAL_MODEL = "model.zip"
 SNAPSHOT_DIR = "snapshots"
 SELECTION_FILE = "selection.json"       # agents.selection's record and the model it chose
 SELECTED_MODEL = "selected_model.zip"
+FINAL_POLICY = slim_name(FINAL_MODEL)   # the slim policies (agents.policy_file) kept in their stead
+SELECTED_POLICY = slim_name(SELECTED_MODEL)
 RUN_ENTRIES = ("config.json", FINAL_MODEL, "monitor.csv", "checkpoints", "tb", SNAPSHOT_DIR,
-               SELECTION_FILE, SELECTED_MODEL)
+               SELECTION_FILE, SELECTED_MODEL, FINAL_POLICY, SELECTED_POLICY)
 TRAIN_JOB = "train"                     # the job named in a run folder's owner.json
 # a run folder's entries before owner.json existed: the run's and the result a benchmark wrote beside it
 RUN_LEGACY = (*RUN_ENTRIES, "job_result.json")
@@ -368,24 +374,63 @@ def _check_model_matches(model: SAC, config: RunConfig, path: Path) -> None:
                            + "; ".join(diffs))
 
 
+def _load_policy(path: Path, config: RunConfig, env: ResidualEnv) -> SlimModel:
+    """The slim policy in ``path``, checked against its run as a full model is (backend, actor's
+    layers, observation layout, recorded identity) and against ``env``'s spaces."""
+    try:
+        model = read_policy(path)
+    except PolicyFileError as e:
+        raise RunFileError(str(e)) from None
+    hp = config.hyperparameters
+    arch = list(hp.net_arch if hp.actor_net_arch is None else hp.actor_net_arch)
+    if model.backend != hp.algo:
+        raise RunFileError(f"{path} holds a policy of backend algo = {model.backend!r}, but its run is "
+                           f"configured for algo = {hp.algo!r}")
+    if list(model.meta["net_arch"]) != arch:
+        raise RunFileError(f"{path}: its actor's layers {model.meta['net_arch']} are not config.json's "
+                           f"{arch}")
+    if model.observation_fields != tuple(config.observation_fields):
+        raise RunFileError(f"{path}: its observation layout {list(model.observation_fields)} is not "
+                           f"config.json's {list(config.observation_fields)}")
+    ident = model.run_identity
+    if ident is not None and ident.get("config_hash") != config.identity():
+        raise RunFileError(f"{path} belongs to another run (config hash {ident.get('config_hash')!r}) than "
+                           f"its folder's config.json ({config.identity()!r})")
+    if ident is None and model.seed is not None and model.seed != config.seed:
+        raise RunFileError(f"{path} was trained with seed {model.seed!r}, config.json says {config.seed}")
+    for name in ("observation_space", "action_space"):
+        if getattr(model, name) != getattr(env, name):
+            raise ValueError(f"{path}: its {name} {getattr(model, name)} differs from the environment's "
+                             f"{getattr(env, name)}")
+    return model
+
+
 def load_run(run_dir: str | os.PathLike, env: ResidualEnv | None = None, *, scenario: str | None = None,
-             allow_scenario_mismatch: bool = False, model_file: str = FINAL_MODEL) -> tuple[SAC, RunConfig]:
+             allow_scenario_mismatch: bool = False, model_file: str = FINAL_MODEL
+             ) -> tuple[SAC | SlimModel, RunConfig]:
     """The run's final model (or ``model_file``, a path inside the run folder: a snapshot, or the
     selected model of agents.selection) and configuration. With ``env``, the model is attached to
     it after the checks of ``check_compatible`` (scenario always included unless
     ``allow_scenario_mismatch``); without, to a new environment built from the run's
-    configuration. A model of another run is refused (its recorded identity)."""
+    configuration. A model of another run is refused (its recorded identity). Where the full model
+    file is absent its slim policy (``slim_name(model_file)``, agents.policy_file) is loaded, a
+    SlimModel that predicts deterministically only; ``model_file`` may name an ``.npz`` itself."""
     run_dir = Path(run_dir)
     path = run_dir / model_file
     if Path(model_file).is_absolute() or ".." in Path(model_file).parts:
         raise ValueError(f"model_file = {model_file!r}: allowed a path inside the run folder")
     config = RunConfig.read(run_dir / "config.json")
+    if path.suffix == ".zip" and not path.is_file() and (run_dir / slim_name(model_file)).is_file():
+        path = run_dir / slim_name(model_file)  # the full checkpoint is not kept, its slim policy is
     if not path.is_file():
-        raise FileNotFoundError(f"{path} does not exist")
+        slim = f" (nor its slim policy {slim_name(model_file)})" if path.suffix == ".zip" else ""
+        raise FileNotFoundError(f"{path} does not exist{slim}")
     if env is None:
         env = make_training_env(config.agent, config.scenario, config.hyperparameters,
                                 config.scenario_overrides, family=config.family)
     check_compatible(config, env, scenario, allow_scenario_mismatch=allow_scenario_mismatch)
+    if path.suffix == ".npz":
+        return _load_policy(path, config, env), config
     model = _load_model(AGENT_KINDS[config.agent], config.hyperparameters.algo, path, env=env)
     _check_model_matches(model, config, path)
     return model, config
@@ -614,6 +659,10 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
     if resume and not (out / "config.json").exists():
         raise FileNotFoundError(f"resume: {out} holds no run (no config.json); start the run without "
                                 "resume")
+    if resume and not (out / FINAL_MODEL).exists() and (out / FINAL_POLICY).exists():
+        raise RunFileError(f"resume: {out} holds only the slim policy {FINAL_POLICY}, not the full "
+                           f"checkpoint {FINAL_MODEL} that training continues from (its MODELS.sha256 "
+                           "names it): restore it, or retrain with --overwrite")
     present = run_files(out) if out.is_dir() and not resume else []
     if present and not overwrite:
         raise FileExistsError(f"{out} holds another run's files {present}: resume it (--resume) or "
@@ -690,7 +739,7 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
             model.run_identity = identity  # saved with every checkpoint and the final model
             done = model.num_timesteps
             if target > done:
-                for name in (SELECTION_FILE, SELECTED_MODEL):
+                for name in (SELECTION_FILE, SELECTED_MODEL, SELECTED_POLICY, FINAL_POLICY):
                     (out / name).unlink(missing_ok=True)
                 callbacks: list[BaseCallback] = [AtomicCheckpoint(
                     ckpt_dir, checkpoint_every, identity, monitored, monitor_path,

@@ -315,13 +315,14 @@ def test_bad_configuration_is_refused(change: dict, match: str) -> None:
         GeneralizationConfig.from_dict({**TINY, **change})
 
 
-@pytest.mark.parametrize("results", ["generalization", "generalization-30k", "generalization-error-mean"])
+@pytest.mark.parametrize("results", ["generalization", "generalization-30k"])
 def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     """The committed benchmark's best residual, seed 0, on one envelope-v0 condition: evaluate_run
     gives the committed Az (the issue's check that the results are the models'). The main
-    benchmark's is an SBX model on the integral loop whose run chose its checkpoint (evaluate_run
-    loads the selected model); the 30,000-step one a torch model; the third an SBX model with the
-    error-history feature, rebuilt from what its config records."""
+    benchmark's is an SBX model on the integral loop with the error-history feature, rebuilt from
+    what its config records, whose run chose its checkpoint (evaluate_run loads the selected model,
+    or its slim policy where the full one is not kept: tests/test_policy_file.py); the 30,000-step
+    one a torch model."""
     from agents.evaluation import evaluate_run
     from hydro_env.suites import load
 
@@ -350,16 +351,17 @@ def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
 
 
 def test_policy_slope_of_a_committed_run_matches_a_finite_difference_by_hand() -> None:
-    """experiments.policy_slope on the error-history run's seed 0, one condition: the slope it
-    reports is the median of the policy's finite differences in the field, recomputed here at the
-    first sampled step; an unknown field is refused by name."""
+    """experiments.policy_slope on the main benchmark's best residual (the error-history feature
+    on the loop), seed 0, one condition: the slope it reports is the median of the policy's finite
+    differences in the field, recomputed here at the first sampled step; an unknown field is
+    refused by name."""
     pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
     from agents.evaluation import RunEvaluator
     from experiments.policy_slope import policy_slope
     from hydro_env.suites import load, load_data
 
-    run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization-error-mean" / "runs"
-               / "SAC-residual-ref-error-mean" / "seed0")
+    run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization" / "runs"
+               / "SAC-residual-ref-on-loop" / "seed0")
     r = policy_slope(run_dir, "error_mean", conditions=1, skip_steps=990)
     assert r["samples"] == 1  # steps 990 of a 1000-step episode
     run = RunEvaluator(run_dir)

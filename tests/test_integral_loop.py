@@ -157,19 +157,25 @@ def test_compare_conditions_refuses_a_folder_as_its_output(tmp_path, capsys):
     assert "is a folder; give the JSON file to write" in capsys.readouterr().err
 
 
-def test_training_return_of_a_committed_run_by_hand():
-    """experiments.training_return on one draw: the zero action's mean reward per step is the mean
-    over every control period of -log(1 + |e| / e_s), from the error trace of the same episode run
-    through agents.evaluation; the loop's Az is IntegralLoop's on the same env and seed."""
-    from pathlib import Path
-
+def test_training_return_of_a_run_by_hand(tmp_path):
+    """experiments.training_return on one draw, for a run with the error-history feature and no loop
+    prior (a short one trained here, as the study's runs were set up): the zero action's mean
+    reward per step is the mean over every control period of -log(1 + |e| / e_s), from the error
+    trace of the same episode run through agents.evaluation; the loop's Az is IntegralLoop's on the
+    same env and seed."""
     from agents.evaluation import RunEvaluator, evaluate_residual
+    from agents.sac import agent_config
+    from agents.training import train
     from experiments.training_return import DRAW_SEED0, run_returns
     from hydro_env.families import get_family
     from hydro_env.family import scenario_from_draw
 
-    run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization-error-mean" / "runs"
-               / "SAC-residual-ref-error-mean" / "seed0")
+    run_dir = tmp_path / "run"
+    cfg = agent_config("sac-residual-ref", overrides={"observation": "deployable", "base_controller": "C1-AW",
+                                                      "error_mean_s": 1.0, "learning_starts": 50,
+                                                      "actor_delay": 50})
+    train("sac-residual-ref", None, 120, 0, run_dir, checkpoint_every=0, progress_bar=False, config=cfg,
+          family="envelope-random")
     r = run_returns(run_dir, draws=1, gain=6.0)
     assert sorted(r["policies"]) == ["agent", "loop", "zero"] and r["loop_policy"] == "loop"
     run = RunEvaluator(run_dir)
