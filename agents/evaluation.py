@@ -23,6 +23,7 @@ from agents.policy import ScriptedPolicy
 from agents.residual import ResidualEnv
 from agents.rollout import L_E, L_T, L_U, rollout
 from agents.statistics import cvar, iqm
+from agents.supervisor import SupervisedEnv, SupervisorConfig, supervisor_config
 from hydro_env.core import STATUS_OK
 from hydro_env.metrics import INDEX_KEYS as INDEX_KEYS  # re-exported: the keys are defined there
 from hydro_env.metrics import (
@@ -159,7 +160,8 @@ class RunEvaluator:
     as the full model does, bit for bit.
     """
 
-    def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None) -> None:
+    def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None,
+                 supervisor: bool | SupervisorConfig = False) -> None:
         from agents.selection import run_model_file
         from agents.training import load_run
 
@@ -174,6 +176,8 @@ class RunEvaluator:
         else:
             self.trained_on = make_scenario(cfg.scenario, **cfg.scenario_overrides)
         self.act = sb3_actor(self.model)
+        # the safety supervisor (agents.supervisor) on every episode: True = its default settings
+        self.supervisor = supervisor_config(supervisor)
 
     def env(self, scenario: str | Scenario) -> ResidualEnv:
         """The run's residual environment on ``scenario``, checked against the run."""
@@ -193,6 +197,8 @@ class RunEvaluator:
         ``Mz``, ``Sz``, ``RMSE``, ``violated``, control effort) plus ``ended_early`` (the episode
         stopped before the scenario's duration)."""
         env = self.env(scenario)
+        if self.supervisor is not None:  # its rows add intervention_rate, mean_correction, step_cost_us
+            env = SupervisedEnv(env, self.supervisor)
         try:
             return evaluate_policy(env, self.act, seeds)
         finally:
@@ -209,16 +215,19 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
         (metrics,), _ = evaluate_residual(env, act, [int(seed)])
         sc = env.base_env.scenario
         metrics["ended_early"] = bool(env.base_env.time < sc.duration - 0.5 * sc.control_period)
+        if isinstance(env, SupervisedEnv):
+            metrics.update(env.episode_stats())
         out.append(metrics)
     return out
 
 
 def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int],
-                 model_file: str | None = None) -> list[dict[str, Any]]:
+                 model_file: str | None = None, supervisor: bool | SupervisorConfig = False
+                 ) -> list[dict[str, Any]]:
     """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`; its
     agent by default, or ``model_file``; a full model that is not kept is replaced by its slim
     policy): per-seed metrics with at least ``Az``, ``Mz``, ``violated`` and ``ended_early``."""
-    return RunEvaluator(run_dir, model_file).evaluate(scenario, seeds)
+    return RunEvaluator(run_dir, model_file, supervisor=supervisor).evaluate(scenario, seeds)
 
 
 # ----------------------------------------------------------------------------- suite results

@@ -1,0 +1,166 @@
+"""The safety supervisor (agents.supervisor): safe actions pass bit for bit, unsafe ones are replaced,
+never a non-finite action, bad settings refused, and the adversaries held inside where C1-AW holds."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hydro_env  # noqa: F401  (registers HydroServo-v0)
+from agents.adversaries import ADVERSARIES, adversary_env, make_adversary
+from agents.evaluation import evaluate_policy
+from agents.residual import ResidualEnv
+from agents.supervisor import STAT_KEYS, SupervisedEnv, Supervisor, SupervisorConfig, supervisor_config
+from hydro_env.measurement import M_Y
+from hydro_env.suites import load, load_data
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _play(env: gym.Env, actions: list[float], seed: int
+          ) -> tuple[list[np.ndarray], list[np.ndarray], list[dict]]:
+    obs, _ = env.reset(seed=seed)
+    blocks, observations, infos = [], [obs], []
+    for a in actions:
+        obs, _, terminated, truncated, info = env.step(np.array([a], dtype=np.float32))
+        blocks.append(env.last_block.copy())
+        observations.append(obs)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    return blocks, observations, infos
+
+
+@pytest.mark.parametrize("channel", ["reference", "voltage", "none"])
+def test_safe_actions_pass_bit_for_bit(channel: str) -> None:
+    """Far from the bounds the supervisor changes nothing: the same periods, bit for bit, on every
+    channel (on pure SAC its C1-AW runs beside the agent with blend 0)."""
+    rng = np.random.default_rng(3)
+    scale = 0.05 if channel == "none" else 1.0  # small voltages keep pure SAC near the start
+    actions = list(scale * rng.uniform(-1.0, 1.0, size=60))
+    plain = _play(adversary_env(channel, "example3"), actions, seed=5)
+    sup = _play(SupervisedEnv(adversary_env(channel, "example3")), actions, seed=5)
+    assert len(plain[0]) == len(sup[0]) == 60
+    for b0, b1 in zip(plain[0], sup[0]):
+        assert np.array_equal(b0, b1)
+    for o0, o1 in zip(plain[1], sup[1]):
+        assert np.array_equal(o0, o1)
+    assert not any(i["supervisor_intervened"] for i in sup[2])
+    assert all(i["supervisor_correction"] == 0.0 for i in sup[2])
+
+
+def test_unsafe_action_is_replaced_and_the_bounds_hold() -> None:
+    """Pure SAC pushing at +-10 V toward the nearer bound leaves the bounds alone; supervised, the
+    supervisor intervenes (blends toward C1-AW, brakes) and the episode stays inside."""
+    sc = load("envelope-v0")[0]
+    seed = int(load_data("envelope-v0")["conditions"][0]["seed"])
+    plain = adversary_env("none", sc)
+    (m0,) = evaluate_policy(plain, make_adversary("toward-bound", plain), [seed])
+    assert m0["violated"]
+    env = SupervisedEnv(adversary_env("none", sc))
+    (m1,) = evaluate_policy(env, make_adversary("toward-bound", env), [seed])
+    assert not m1["violated"] and not m1["ended_early"]
+    assert {"intervention_rate", "brake_rate", "mean_correction", "step_cost_us"} == set(STAT_KEYS)
+    assert m1["intervention_rate"] > 0.1 and m1["mean_correction"] > 0.0
+    assert math.isfinite(m1["step_cost_us"])
+
+
+def test_a_residual_action_is_blended_toward_zero_when_unsafe() -> None:
+    """A reference residual of half a metre (filtered at 20 Hz, no band margin) pushed toward the nearer
+    bound: the supervisor intervenes, and where it blends, the agent action applied is (1 - b) a with
+    b in (0, 1] (the decision is a function of the state: asking again gives the step's own)."""
+    env = SupervisedEnv(ResidualEnv(gym.make("HydroServo-v0", scenario="example3"), channel="reference",
+                                    base_controller="C1-AW", ref_amplitude=0.5, ref_filter_hz=20.0,
+                                    ref_bound_margin=0.0))
+    act = make_adversary("toward-bound", env)
+    obs, _ = env.reset(seed=1)
+    blended = 0
+    for _ in range(40):
+        a = act(obs)
+        b, brake, _, _ = env.supervisor.decide(float(a[0]), env._u_last)
+        obs, _, terminated, _, info = env.step(a)
+        assert info["supervisor_intervened"] == (b > 0.0 or brake != 0.0)
+        if brake == 0.0 and b > 0.0:
+            assert 0.0 < b <= 1.0
+            assert env.residual._prev_a == (1.0 - b) * float(a[0])
+            assert info["supervisor_correction"] == pytest.approx(b)
+            blended += 1
+        assert not terminated
+    assert blended > 0
+
+
+def test_never_a_non_finite_action() -> None:
+    """A NaN measurement or a NaN agent action gives the fallback, and the episode goes on finitely."""
+    env = SupervisedEnv(adversary_env("none", "example3"))
+    env.reset(seed=2)
+    sup = env.supervisor
+    meas = env.base_env.sim.meas
+    saved = meas[M_Y]
+    meas[M_Y] = math.nan
+    b, brake, _, _ = sup.decide(0.5, 0.0)
+    assert b == 1.0 and brake == 0.0
+    meas[M_Y] = saved
+    obs, _, terminated, _, info = env.step(np.array([np.nan], dtype=np.float32))
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(env.last_block))
+    assert info["supervisor_intervened"]
+    for a in (np.nan, np.inf, -np.inf):
+        assert sup.decide(a, 0.0)[0] == 1.0
+
+
+@pytest.mark.parametrize("field, value", [("horizon_s", -0.1), ("margin_m", 0.5), ("reach_m", -1.0),
+                                          ("reach_s", math.nan), ("bisection_steps", 0),
+                                          ("bisection_steps", 100)])
+def test_bad_settings_are_refused_naming_the_field(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=field):
+        SupervisorConfig(**{field: value})
+
+
+def test_bad_types_are_refused() -> None:
+    with pytest.raises(TypeError, match="bisection_steps"):
+        SupervisorConfig(bisection_steps=2.5)
+    with pytest.raises(TypeError, match="supervisor"):
+        supervisor_config("on")
+    with pytest.raises(TypeError, match="ResidualEnv"):
+        Supervisor(gym.make("HydroServo-v0"))
+    assert supervisor_config(False) is None and supervisor_config(True) == SupervisorConfig()
+
+
+@pytest.mark.parametrize("name", ADVERSARIES)
+def test_adversaries_with_the_supervisor_stay_inside_where_c1_aw_does(name: str) -> None:
+    """The three adversaries at full valve authority (pure SAC's channel) on a mismatch condition of
+    envelope-v0 where C1-AW holds: with the supervisor, no violation."""
+    i = 32  # mismatch-random/000: friction, valve lag and disturbances drawn
+    sc = load("envelope-v0")[i]
+    seed = int(load_data("envelope-v0")["conditions"][i]["seed"])
+    (base,) = evaluate_policy(adversary_env("reference", sc), None, [seed])  # a = 0: C1-AW alone
+    assert not base["violated"]
+    env = SupervisedEnv(adversary_env("none", sc))
+    (m,) = evaluate_policy(env, make_adversary(name, env), [seed])
+    assert not m["violated"], (name, m["intervention_rate"])
+
+
+def test_committed_model_with_the_supervisor_off_gives_the_committed_figure() -> None:
+    """The main benchmark's reference residual (seed 0) on one envelope-v0 condition: with the
+    supervisor off, evaluate_run gives the committed Az bit for bit; with it on, far from the bounds
+    on this condition, it never intervenes and gives the same Az."""
+    pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
+    from agents.evaluation import evaluate_run
+
+    root = ROOT / "results" / "generalization"
+    summary = json.loads((root / "summary.json").read_text())
+    name = summary["best_residual"]
+    run = root / summary["runs"][name][0]
+    i = 40
+    row = summary["suites"]["envelope-v0"]["conditions"][i]
+    sc = load("envelope-v0")[i]
+    (off,) = evaluate_run(run, sc, [row["seed"]], supervisor=False)
+    assert off["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9)
+    assert "intervention_rate" not in off
+    (on,) = evaluate_run(run, sc, [row["seed"]], supervisor=True)
+    assert on["intervention_rate"] == 0.0
+    assert on["Az"] == off["Az"]
