@@ -32,7 +32,7 @@ the base controller and learn the plant's systematic error (a scripted a = -K m 
 C1-AW's median Az on envelope-v0 by about half: docs/generalization.md). With
 ``integral_prior_gain`` = k > 0 as well, that loop (agents.integral_loop) is the agent's prior: the
 action applied is clip(s a + clip(-k m)), so a = 0 gives the loop bit for bit and the agent learns a
-residual on it (its own a is what ``prev_action`` holds). ``residual_authority`` = s in (0, 1]
+residual on it (its own a is what ``prev_agent_action`` holds). ``residual_authority`` = s in (0, 1]
 (default 1) bounds that residual to s of the action range on top of the loop: the learned part
 can then move the loop's correction by at most s D.
 
@@ -90,7 +90,7 @@ CHANNELS = ("voltage", "reference", "none")
 BASES = ("C1", "C1-AW")  # base controllers (both run the C1 kernel, KIND_C1)
 N_EXTRA = 4
 # the names of the features ResidualEnv appends to the env's observation, and the optional fifth
-EXTRA_FIELDS = ("base_action", "prev_action", "ref_correction", "ref_correction_rate")
+EXTRA_FIELDS = ("base_action", "prev_agent_action", "ref_correction", "ref_correction_rate")
 ERROR_MEAN_FIELD = "error_mean"
 REWARD_WINDOWS = ("episode", "steady")
 REWARD_BASELINES = ("none", "base")

@@ -67,6 +67,12 @@ from hydro_env.validation import check_choice
 
 CONFIG_FORMAT = 2           # config.json without "format" is format 1 (converted on read)
 SEED_MAX = 2**32 - 1        # numpy's seeds are unsigned 32-bit integers
+# the largest step budget: 10**9 agent steps of 10 ms are 116 days of simulated plant time, three
+# orders above the largest committed run (600,000); a budget above it could not finish
+TIMESTEPS_MAX = 10**9
+# the agent's own previous action, appended by ResidualEnv; runs recorded before the rename call it
+# "prev_action" a second time (after the env's previous applied action): identity() hashes that name
+AGENT_PREV_ACTION, LEGACY_PREV_ACTION = "prev_agent_action", "prev_action"
 FINAL_MODEL = "model.zip"
 SNAPSHOT_DIR = "snapshots"
 SELECTION_FILE = "selection.json"       # agents.selection's record and the model it chose
@@ -203,9 +209,12 @@ class RunConfig:
         return {"format": CONFIG_FORMAT, **self._record(), "identity": self.identity()}
 
     def identity(self) -> str:
-        """SHA-256 over everything but the step budget (a resume may extend it)."""
+        """SHA-256 over everything but the step budget (a resume may extend it); the observation's
+        field names as earlier runs recorded them, so that their identity holds."""
         d = self._record()
         del d["timesteps"]
+        d["observation_fields"] = [LEGACY_PREV_ACTION if f == AGENT_PREV_ACTION else f
+                                   for f in d["observation_fields"]]
         text = json.dumps(d, sort_keys=True, allow_nan=False)
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -240,7 +249,7 @@ class RunConfig:
                       seed=int(d["seed"]), channel=d["channel"],
                       agent_period_s=float(d["agent_period_s"]), authority_V=float(d["authority_V"]),
                       ref_amplitude_m=float(d["ref_amplitude_m"]),
-                      observation_fields=tuple(d["observation_fields"]),
+                      observation_fields=current_observation_fields(d["observation_fields"]),
                       observation_shape=tuple(int(n) for n in d["observation_shape"]),
                       hyperparameters=hp, scenario_overrides=dict(d.get("scenario_overrides") or {}),
                       family=d.get("family"),
@@ -269,6 +278,15 @@ class RunConfig:
         except json.JSONDecodeError as e:
             raise RunFileError(f"{p}: not valid JSON ({e}); the run's configuration is damaged") from None
         return cls.from_dict(data, source=str(p))
+
+
+def current_observation_fields(fields: Any) -> tuple[str, ...]:
+    """A recorded observation layout with the names of today: a second "prev_action" (the agent's
+    own previous action, before its rename) is "prev_agent_action"."""
+    out = [str(f) for f in fields]
+    if out.count(LEGACY_PREV_ACTION) == 2:
+        out[len(out) - 1 - out[::-1].index(LEGACY_PREV_ACTION)] = AGENT_PREV_ACTION
+    return tuple(out)
 
 
 def _convert_format1(d: dict[str, Any]) -> dict[str, Any]:
@@ -389,7 +407,7 @@ def _load_policy(path: Path, config: RunConfig, env: ResidualEnv) -> SlimModel:
     if list(model.meta["net_arch"]) != arch:
         raise RunFileError(f"{path}: its actor's layers {model.meta['net_arch']} are not config.json's "
                            f"{arch}")
-    if model.observation_fields != tuple(config.observation_fields):
+    if current_observation_fields(model.observation_fields) != tuple(config.observation_fields):
         raise RunFileError(f"{path}: its observation layout {list(model.observation_fields)} is not "
                            f"config.json's {list(config.observation_fields)}")
     ident = model.run_identity
@@ -505,7 +523,10 @@ class AtomicCheckpoint(BaseCallback):
                          lambda tmp: self.model.save_replay_buffer(tmp))
             atomic_write(self.directory / f"model_{n}.zip", lambda tmp: self.model.save(tmp))
             # the Monitor flushes each episode's row: the file's length is the log up to step n
-            record = {**self.identity, "step": n, "monitor_bytes": os.path.getsize(self.monitor_path),
+            log = self.monitor_path.read_bytes()
+            # the digest of the log's rows up to step n: a resume refuses a log edited before it
+            record = {**self.identity, "step": n, "monitor_bytes": len(log),
+                      "monitor_sha256": hashlib.sha256(log).hexdigest(),
                       "monitor_t_start": self.monitor.t_start}
             if self.snapshot_dir is not None:  # before the record: a counted checkpoint has its snapshot
                 self.snapshot_dir.mkdir(parents=True, exist_ok=True)
@@ -602,6 +623,10 @@ def _rollback_monitor(path: Path, record: dict[str, Any]) -> float:
     if len(data) < n:
         raise RunFileError(f"{path} holds {len(data)} bytes, fewer than the {n} it held at the "
                            f"checkpoint of step {record['step']}: the log is damaged")
+    digest = record.get("monitor_sha256")  # absent in the records of earlier runs
+    if digest is not None and hashlib.sha256(data[:n]).hexdigest() != digest:
+        raise RunFileError(f"{path}: its first {n} bytes are not those the checkpoint of step "
+                           f"{record['step']} recorded (sha256): the log was edited or is damaged")
     try:
         header = json.loads(data.split(b"\n", 1)[0][1:])
         t_start = float(header["t_start"])
@@ -642,11 +667,11 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
                              f"is its base, {base_name!r} (or None)")
         scenario = base_name
     check_choice("scenario", scenario, SCENARIOS)
-    check_int("timesteps", timesteps, 1)
+    check_int("timesteps", timesteps, 1, TIMESTEPS_MAX)
     check_int("seed", seed, 0, SEED_MAX)
     check_int("checkpoint_every", checkpoint_every, 0)
     if stop_at is not None:
-        check_int("stop_at", stop_at, 1)
+        check_int("stop_at", stop_at, 1, TIMESTEPS_MAX)
     if resume and overwrite:
         raise ValueError("resume and overwrite exclude each other: resume continues the run in the "
                          "folder, overwrite deletes it")
@@ -686,21 +711,27 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
     claim = claim_folder(out, TRAIN_JOB, identity, overwrite=overwrite, resume=resume, legacy=RUN_LEGACY,
                          adopt_legacy=True)
     try:
-        if old is None or old.timesteps != run.timesteps:
-            atomic_write_json(out / "config.json", run.to_dict())  # first: the folder is this run's
-        for f in remove_stale_temporaries(out):
-            warnings.warn(f"removed {f}, left by an interrupted write", stacklevel=2)
         target = timesteps if stop_at is None else min(stop_at, timesteps)
         final = out / FINAL_MODEL
         tb = str(out / "tb") if tensorboard else None
         ckpt_dir = out / "checkpoints"
         monitor_path = out / "monitor.csv"
 
-        if resume and final.exists():
+        if resume and final.exists():  # before anything is written: a finished run may stay as it is
             done_model = _load_model(kind, cfg.algo, final, env=env, tensorboard_log=tb)
             _check_model_matches(done_model, run, final)
             if done_model.num_timesteps >= target:
                 return done_model  # finished: leave model.zip (and the rest) as it is
+            if latest_checkpoint(ckpt_dir, identity) is None:  # training on would start from step 0
+                raise RunFileError(
+                    f"resume: {final} is a finished run of {done_model.num_timesteps} steps and "
+                    f"{ckpt_dir} holds no checkpoint of it to continue from, so --timesteps {timesteps} "
+                    "would retrain from step 0 and replace it; train into another folder, or "
+                    "--overwrite to replace it")
+        if old is None or old.timesteps != run.timesteps:
+            atomic_write_json(out / "config.json", run.to_dict())  # first write: the folder is this run's
+        for f in remove_stale_temporaries(out):
+            warnings.warn(f"removed {f}, left by an interrupted write", stacklevel=2)
 
         found = None
         if resume:

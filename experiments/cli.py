@@ -16,6 +16,7 @@ read-only file system and works for root, for whom ``os.access`` always says yes
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import tempfile
 from collections.abc import Callable
@@ -103,6 +104,20 @@ def check_out_file(path: str | os.PathLike, *, option: str = "--out", overwrite:
     return p
 
 
+def check_in_file(path: str | os.PathLike, *, option: str) -> Path:
+    """Return ``path`` as a Path if it is a readable file, else raise OutPathError naming the option
+    (a missing path, a directory, an unreadable file): an input checked before any work."""
+    p = _as_path(path, option)
+    if not p.exists():
+        raise OutPathError(f"{_label(option, p)} does not exist")
+    if not p.is_file():
+        raise OutPathError(f"{_label(option, p)} is a directory, not a file" if p.is_dir()
+                           else f"{_label(option, p)} is not a regular file")
+    if not os.access(p, os.R_OK):
+        raise OutPathError(f"{_label(option, p)} cannot be read (permission denied)")
+    return p
+
+
 def out_dir_arg(path: str) -> Path:
     """argparse ``type=`` for an output directory: the check of ``check_out_dir`` at parse time
     (argparse's message starts with the option, e.g. ``argument --out: 'x' is an existing file``)."""
@@ -140,6 +155,9 @@ def int_arg(low: int, high: int | None = None, *, what: str = "an integer") -> C
 
 SEED_MAX = 2**32 - 1  # numpy's and gymnasium's seeds are unsigned 32-bit integers here
 seed_arg = int_arg(0, SEED_MAX, what="an integer seed")
+# the largest step budget, agents.training.TIMESTEPS_MAX (repeated so that parsing loads no agent code;
+# tests/test_damaged_inputs.py checks that the two agree)
+TIMESTEPS_MAX = 10**9
 
 
 # the SAC backends of agents.hyperparams.ALGOS (repeated here so that parsing loads no agent code;
@@ -163,11 +181,27 @@ def with_algo(sections: dict[str, dict] | None, algo: str | None, agents: list[s
     if algo is None:
         return out
     if algo == "sbx":
-        import importlib.util
-
-        if importlib.util.find_spec("sbx") is None:
-            raise ValueError("--algo sbx needs SBX (Stable-Baselines-Jax), which is not installed: "
-                             "pip install -e \".[jax]\"")
+        require_modules({"sbx": "--algo sbx"})
     for agent in agents:
         out.setdefault(agent, {})["algo"] = algo
     return out
+
+
+# an optional module, the extra of pyproject.toml that installs it, and its name in a message
+OPTIONAL_MODULES = {"sbx": ("jax", "SBX (Stable-Baselines-Jax)"), "jax": ("jax", "JAX"),
+                    "ray": ("distributed", "Ray"), "optuna": ("distributed", "Optuna")}
+
+
+def module_installed(name: str) -> bool:
+    """Whether ``name`` can be imported (found, not imported: the check costs no import time)."""
+    return importlib.util.find_spec(name) is not None
+
+
+def require_modules(needs: dict[str, str]) -> None:
+    """``needs`` maps an optional module (OPTIONAL_MODULES) to what needs it; the first one that is
+    not installed raises ValueError, one line naming the extra to install. Call it before any work."""
+    for module, needed_by in needs.items():
+        extra, label = OPTIONAL_MODULES[module]
+        if not module_installed(module):
+            raise ValueError(f"{needed_by} needs {label}, which is not installed: "
+                             f"pip install -e \".[{extra}]\"")

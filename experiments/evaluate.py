@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluation import RunEvaluator
 from agents.evaluation import episode_metrics as episode_metrics
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.suite_evaluation import (  # re-exported: other scripts and tests import them from here
@@ -68,8 +69,9 @@ from agents.suite_evaluation import (  # re-exported: other scripts and tests im
 )
 from agents.suite_evaluation import evaluate_suite as _evaluate_suite
 from agents.suite_evaluation import suite_result as _result
+from agents.training import RunFileError
 from hydro_env.atomic import atomic_write
-from hydro_env.suites import SUITES, load, load_data
+from hydro_env.suites import SUITES, SuiteFileError, load, load_data
 
 __all__ = ["AGGREGATE_KEYS", "FAIL_ERROR_SCALES", "FAIL_REFERENCE_FRACTION", "OMEGA_BINS", "RESULT_KEYS",
            "SCRIPTED", "SPEED_CONTROLLERS", "START_BINS", "_result", "agent_job", "agent_results",
@@ -213,6 +215,12 @@ def main(argv: list[str] | None = None) -> int:
     for run_dir in args.agent:
         if not (Path(run_dir) / "config.json").is_file():
             p.error(f"--agent {run_dir!r}: no config.json there (not a run directory)")
+    try:  # every input read once here, so that a damaged one is one line, not a worker's traceback
+        load(args.suite)
+        for run_dir in args.agent:
+            RunEvaluator(run_dir)
+    except (RunFileError, SuiteFileError, FileNotFoundError, ValueError, TypeError) as e:
+        p.exit(2, f"{p.prog}: error: {e}\n")
     # what the folder's files depend on (the workers and backend do not change them); checked now,
     # claimed (created, locked) only once the evaluation has its results
     owner = Owner(EVALUATE_JOB, {"suite": args.suite, "controllers": list(args.controller),

@@ -24,12 +24,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 from typing import Any
 
 from agents.hyperparams import read_hyperparams_file
 from agents.sac import AGENT_KINDS, agent_config
-from agents.training import RunFileError, RunMismatchError, train
-from experiments.cli import OutPathError, add_algo_argument, check_out_dir, int_arg, seed_arg, with_algo
+from agents.training import TIMESTEPS_MAX, RunFileError, RunMismatchError, train
+from experiments.cli import (
+    OutPathError,
+    add_algo_argument,
+    check_in_file,
+    check_out_dir,
+    int_arg,
+    seed_arg,
+    with_algo,
+)
 from hydro_env.curriculum import WideningCurriculum
 from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS, make_scenario
@@ -71,7 +80,8 @@ def main(argv: list[str] | None = None) -> None:
     where.add_argument("--scenario", default=None, choices=sorted(SCENARIOS), help="default: example3")
     where.add_argument("--family", default=None, choices=sorted(FAMILY_NAMES),
                        help="train on a new draw of this family every episode")
-    ap.add_argument("--timesteps", type=int_arg(1), default=20_000, help="agent steps (10 ms each)")
+    ap.add_argument("--timesteps", type=int_arg(1, TIMESTEPS_MAX), default=20_000,
+                    help=f"agent steps (10 ms each), at most {TIMESTEPS_MAX:,}")
     ap.add_argument("--seed", type=seed_arg, default=0)
     ap.add_argument("--out", required=True)
     mode = ap.add_mutually_exclusive_group()
@@ -92,6 +102,8 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     try:
         out = check_out_dir(a.out, option="--out", create=False)
+        if a.hyperparams:
+            check_in_file(a.hyperparams, option="--hyperparams")
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
         sections = with_algo(sections, a.algo, [a.agent])
         config = agent_config(a.agent, sections, parse_set(a.set))
@@ -102,6 +114,10 @@ def main(argv: list[str] | None = None) -> None:
             make_scenario(scenario, **overrides)
     except (OutPathError, FileNotFoundError, ValueError, TypeError) as e:
         ap.error(str(e))
+    # train's notices (a stale temporary removed, ...) as one line each, not the warning and its
+    # source line
+    formatwarning = warnings.formatwarning
+    warnings.formatwarning = lambda message, *args, **kwargs: f"{ap.prog}: warning: {message}\n"
     try:
         model = train(a.agent, scenario, a.timesteps, a.seed, out, resume=a.resume, overwrite=a.overwrite,
                       checkpoint_every=a.checkpoint_every, tensorboard=a.tensorboard,
@@ -109,6 +125,8 @@ def main(argv: list[str] | None = None) -> None:
                       family=a.family, curriculum=curriculum)
     except (FileExistsError, FileNotFoundError, RunFileError, RunMismatchError, ValueError, TypeError) as e:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
+    finally:
+        warnings.formatwarning = formatwarning
     if model.get_env() is not None:
         model.get_env().close()  # the Monitor's log file, now rather than at garbage collection
     print(f"saved {out}/model.zip")

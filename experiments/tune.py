@@ -41,7 +41,17 @@ from typing import Any
 
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
-from experiments.cli import OutPathError, add_algo_argument, check_out_dir, int_arg, seed_arg, with_algo
+from experiments.cli import (
+    TIMESTEPS_MAX,
+    OutPathError,
+    add_algo_argument,
+    check_in_file,
+    check_out_dir,
+    int_arg,
+    require_modules,
+    seed_arg,
+    with_algo,
+)
 from hydro_env.atomic import atomic_write_json
 
 TUNE_EVAL_SEED0 = 20_000      # evaluation seeds of tuning: apart from the benchmark's 10000...
@@ -234,7 +244,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--family", default=None, choices=sorted(FAMILY_NAMES),
                     help="train on a new draw of this family every episode")
     ap.add_argument("--trials", type=int_arg(1), required=True, help="finished trials in the study")
-    ap.add_argument("--timesteps", type=int_arg(10), required=True, help="agent steps per training run")
+    ap.add_argument("--timesteps", type=int_arg(10, TIMESTEPS_MAX), required=True,
+                    help="agent steps per training run")
     ap.add_argument("--seeds", type=int_arg(2), default=2, help="training seeds per trial (>= 2)")
     ap.add_argument("--seed0", type=seed_arg, default=DEFAULT_TRAIN_SEED0, help="first training seed")
     ap.add_argument("--eval-seeds", type=int_arg(1), default=2, help="evaluation episodes per model")
@@ -258,10 +269,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     try:  # every input before the folder or a storage is touched: a refused call creates nothing
         backend = backend_from_args(a)
         out = check_out_dir(a.out, create=False)
+        require_modules({"optuna": "experiments.tune",
+                         **({"ray": "--backend ray"} if a.backend == "ray" else {})})
         sections = None
         if a.hyperparams is not None:
             from agents.hyperparams import read_hyperparams_file
 
+            check_in_file(a.hyperparams, option="--hyperparams")
             sections = read_hyperparams_file(a.hyperparams, sorted(AGENT_KINDS))
         sections = with_algo(sections, a.algo, [a.agent]) if a.algo else sections
     except (ValueError, OSError) as e:  # OutPathError is a ValueError

@@ -38,12 +38,11 @@ def validate_action(action: Any, n: int | None = None) -> np.ndarray:
     arr = arr.astype(np.float64, copy=False)
     want = (1,) if n is None else (n, 1)
     if arr.shape != want:
-        if n is None and arr.shape == ():
-            arr = arr.reshape(1)
-        elif n is not None and arr.shape == (n,):
+        if n is not None and arr.shape == (n,):
             arr = arr.reshape(n, 1)
-        else:
-            raise ValueError(f"action has shape {arr.shape}; expected {want}")
+        else:  # a scalar too: the action space is Box(shape=(1,)), as the README says
+            hint = f", e.g. np.array([{float(arr)!r}])" if arr.shape == () and n is None else ""
+            raise ValueError(f"action has shape {arr.shape}; expected {want}{hint}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"action contains NaN or inf: {action!r}; allowed range [-1, 1] "
                          "(values outside are saturated)")

@@ -19,7 +19,11 @@ from hydro_env.noise import SensorNoise
 from hydro_env.params import Mismatch, PlantParams
 from hydro_env.reference import Reference, check_reference_inside
 from hydro_env.reward import ERROR_SCALE_RANGE_M
-from hydro_env.validation import check_fields, check_keywords, check_positive, check_range
+from hydro_env.validation import check_fields, check_keywords, check_range
+
+# the largest input saturation [V]: five orders above the valves' (10 V in every scenario here), so
+# that a typo such as 1e300 is refused instead of reaching the kernels
+U_MAX_LIMIT_V = 1e6
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,7 @@ class Scenario:
                 f"valve_bandwidth_hz = {f_valve!r} is too high for substep = {self.substep!r}: RK4 needs "
                 f"2 pi f substep <= 2, i.e. substep <= {2.0 / (2.0 * math.pi * f_valve):.3g} s "
                 f"or valve_bandwidth_hz <= {2.0 / (2.0 * math.pi * self.substep):.4g}")
-        set_("u_max", check_positive("u_max", self.u_max))
+        set_("u_max", check_range("u_max", self.u_max, 0.0, U_MAX_LIMIT_V, low_open=True))
         set_("error_scale", check_range("error_scale", self.error_scale, *ERROR_SCALE_RANGE_M))
         set_("termination_penalty", check_range("termination_penalty", self.termination_penalty,
                                                 0.0, 1e6))

@@ -84,10 +84,15 @@ def test_non_numeric_dtype_raises(bad):
         env.unwrapped.step(bad)
 
 
-def test_scalar_action_is_accepted():
+def test_scalar_action_is_refused():
+    """The action space is Box(shape=(1,)): a scalar (shape ()) is a wrong shape, as the README says
+    (issue 29, item 11); its one-element array is the action."""
     env = make()
     env.reset(seed=0)
-    assert env.unwrapped.step(0.3)[4]["u"] == pytest.approx(3.0)
+    want = r"^action has shape \(\); expected \(1,\), e\.g\. np\.array\(\[0\.3\]\)$"
+    with pytest.raises(ValueError, match=want):
+        env.unwrapped.step(0.3)
+    assert env.unwrapped.step(np.array([0.3]))[4]["u"] == pytest.approx(3.0)
 
 
 def test_reward_zero_for_zero_error_negative_otherwise():
