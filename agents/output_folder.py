@@ -14,8 +14,9 @@ The claim
   everything such a folder holds (all of it is that job's output), except the lock file;
 - refuses a folder without ``owner.json`` that holds files: unrelated files are never deleted, not
   even with ``overwrite``; the job's own entries of a folder written before this record existed
-  (``legacy``) are accepted as the job's when ``adopt_legacy`` (a job with its own identity check
-  of them, as train's config.json) and deleted by ``overwrite`` otherwise;
+  (``legacy``: names or fnmatch patterns, as ``az_cdf_*.png``) are deleted by ``overwrite``, and
+  otherwise accepted as the job's only when ``adopt_legacy`` (a job that checks their identity
+  itself, as train does with config.json);
 - with ``resume``, wants the job's output there already (an owned folder of this identity, or an
   adopted legacy folder);
 - takes ``fcntl.flock`` on ``LOCK_FILE`` in the folder (the holder's pid written into it): the OS
@@ -38,6 +39,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import fnmatch
 import hashlib
 import json
 import os
@@ -178,7 +180,7 @@ def check_folder(folder: str | os.PathLike, owner: Owner, *, overwrite: bool = F
             return _Plan(tuple(entries), True)
         return _Plan((), True)
     temporary = {f.name for f in iter_temporaries(path)}  # an interrupted write's: removable under the lock
-    own = [e for e in entries if e in set(legacy)]
+    own = [e for e in entries if any(fnmatch.fnmatchcase(e, pattern) for pattern in legacy)]
     foreign = [e for e in entries if e not in own and e not in temporary]
     if foreign:
         raise OutputFolderError(f"{path} holds files no {owner.job} job wrote ({_names(foreign)}) and no "
@@ -193,6 +195,17 @@ def check_folder(folder: str | os.PathLike, owner: Owner, *, overwrite: bool = F
     if resume and not own:
         raise OutputFolderError(f"{path} holds no {owner.job} output to resume")
     return _Plan((), True)
+
+
+def check_job(folder: str | os.PathLike, job: str, *, overwrite: bool = False, legacy: Collection[str] = (),
+              adopt_legacy: bool = False) -> None:
+    """The part of ``check_folder`` a job can make before it knows its identity: ``folder`` holds no
+    other job's output and no unrelated files (so that the job's own checks of its files, e.g. a
+    resume's, judge its files only). Creates nothing; raises OutputFolderError with one line."""
+    path = Path(folder)
+    holder = read_owner(path) if path.is_dir() else None
+    if holder is None or holder.job != job:
+        check_folder(path, Owner(job, {}), overwrite=overwrite, legacy=legacy, adopt_legacy=adopt_legacy)
 
 
 def _delete(path: Path, names: Collection[str]) -> None:
@@ -268,12 +281,13 @@ def _lock(path: Path, owner: Owner, wait_s: float = 0.0) -> int:
 
 def claim_folder(folder: str | os.PathLike, job: str, identity: dict[str, Any], *, overwrite: bool = False,
                  resume: bool = False, legacy: Collection[str] = (), adopt_legacy: bool = False,
-                 wait_s: float = 0.0) -> ClaimedFolder:
+                 wait_s: float = 0.0, record: bool = True) -> ClaimedFolder:
     """Check, create, lock and record ``folder`` for ``job`` of ``identity`` (see the module docstring).
     Use it as a context manager (or call ``release()``); raises OutputFolderError (FolderLockedError
     where another process holds the folder) with one line, having created nothing. ``wait_s``: how
     long to wait for another holder to finish (for jobs whose processes share a folder and take
-    turns writing it, as tune's workers of one study)."""
+    turns writing it, as tune's workers of one study). ``record`` False: an adopted legacy folder
+    gets no ``owner.json`` (a job that only rewrites a summary there leaves the folder as it was)."""
     owner = Owner(job, identity)
     path = Path(folder)
     check_folder(path, owner, overwrite=overwrite, resume=resume, legacy=legacy, adopt_legacy=adopt_legacy,
@@ -287,7 +301,8 @@ def claim_folder(folder: str | os.PathLike, job: str, identity: dict[str, Any], 
         plan = check_folder(path, owner, overwrite=overwrite, resume=resume, legacy=legacy,
                             adopt_legacy=adopt_legacy, probe_lock=False)
         _delete(path, plan.delete)
-        if read_owner(path) != owner:
+        holder = read_owner(path)
+        if holder != owner and (record or holder is not None):
             atomic_write_json(path / OWNER_FILE, owner.to_dict())
     except BaseException:
         if fd is not None:  # only the lock's holder may remove what it made (the lock file with it)

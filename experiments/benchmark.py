@@ -39,17 +39,10 @@ from typing import Any
 import numpy as np
 
 from agents.hyperparams import SACConfig, check_int, read_hyperparams_file
+from agents.output_folder import ClaimedFolder, OutputFolderError, check_job, claim_folder, digest_of
 from agents.sac import AGENT_KINDS, agent_config
 from experiments.backend import Backend, add_backend_arguments, run_jobs
-from experiments.cli import (
-    TIMESTEPS_MAX,
-    add_algo_argument,
-    check_in_file,
-    check_out_dir,
-    int_arg,
-    require_modules,
-    with_algo,
-)
+from experiments.cli import add_algo_argument, check_out_dir, int_arg, with_algo
 from experiments.plotting import save_figure
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import INDEX_KEYS
@@ -65,6 +58,9 @@ QUICK_OVERRIDES = {"duration": 3.0, "steady_window": (1.5, 3.0)}
 QUICK_HYPERPARAMS = {"learning_starts": 100, "actor_delay": 100}
 RESULT_ENTRIES = ("runs", "summary.json", "benchmark.md", "benchmark_spec.json")
 SPEC_FILE = "benchmark_spec.json"   # the budget and configurations a resumed benchmark must match
+BENCHMARK_JOB = "benchmark"
+# a folder's entries before owner.json: the results and the figures (agents.output_folder's legacy)
+LEGACY_ENTRIES = (*RESULT_ENTRIES, "learning_curves_*.png", "errors_*.png", "az_*.png")
 JOB_RESULT = "job_result.json"      # a finished training run's result, in its run directory
 
 
@@ -83,7 +79,7 @@ class Budget:
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        check_int("timesteps", self.timesteps, 1, TIMESTEPS_MAX)
+        check_int("timesteps", self.timesteps, 1)
         check_int("seeds", self.seeds, 1, 1000)
         check_int("eval_seeds", self.eval_seeds, 1, 1000)
         check_int("workers", self.workers, 1, 256)
@@ -287,10 +283,29 @@ def markdown(summary: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
+    held: list[ClaimedFolder] = []
+    try:
+        return _main(argv, held)
+    finally:  # the folder's lock, held from its claim to the last write
+        for claim in held:
+            claim.release()
+
+
+def _stored_identity(out: Path) -> dict[str, Any]:
+    """The identity of the benchmark in ``out``, from its stored specification (--replot)."""
+    try:
+        return {"spec": digest_of(json.loads((out / SPEC_FILE).read_text()))}
+    except FileNotFoundError:
+        raise FileNotFoundError(f"--replot: {out / SPEC_FILE} is missing: {out} holds no benchmark") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"--replot: {out / SPEC_FILE} is not valid JSON ({e})") from None
+
+
+def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--quick", action="store_true", help="smoke run: tiny budget, short episodes")
-    ap.add_argument("--timesteps", type=int_arg(1, TIMESTEPS_MAX), default=None)
+    ap.add_argument("--timesteps", type=int_arg(1), default=None)
     ap.add_argument("--seeds", type=int_arg(1, 1000), default=None)
     ap.add_argument("--eval-seeds", type=int_arg(1, 1000), default=None)
     ap.add_argument("--workers", type=int_arg(1, 256), default=None)
@@ -306,11 +321,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     add_algo_argument(ap)
     a = ap.parse_args(argv)
     try:
-        if a.replot:
+        if a.replot:  # rewrites the figures only: the folder is locked, no owner.json added
+            held.append(claim_folder(a.out, BENCHMARK_JOB, _stored_identity(a.out), resume=True,
+                                     legacy=LEGACY_ENTRIES, adopt_legacy=True, record=False))
             return replot(a.out)
         if a.resume and a.overwrite:
             raise ValueError("--resume and --overwrite exclude each other")
         out = check_out_dir(a.out, option="--out", create=False)
+        # another job's folder, or unrelated files, first: they are no results to resume or replace
+        check_job(out, BENCHMARK_JOB, overwrite=a.overwrite, legacy=LEGACY_ENTRIES, adopt_legacy=True)
         present = [n for n in RESULT_ENTRIES if (out / n).exists()]
         if present and not (a.overwrite or a.resume):
             raise FileExistsError(f"--out {str(out)!r} holds a benchmark's results {present}: pass "
@@ -318,21 +337,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                   "another directory")
         budget = Budget.of(a.quick, timesteps=a.timesteps, seeds=a.seeds, eval_seeds=a.eval_seeds,
                            workers=a.workers, scenarios=a.scenarios)
-        if a.hyperparams:
-            check_in_file(a.hyperparams, option="--hyperparams")
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
-        if a.backend == "ray":
-            require_modules({"ray": "--backend ray"})
         configs = agent_configs(budget.quick, with_algo(sections, a.algo, list(LEARNED)))
         backend = Backend(a.backend, budget.workers, a.address, a.max_retries)
         if a.resume:
             check_resumable(out, spec_of(budget, configs))
     except (OSError, ValueError, TypeError) as e:
         ap.error(str(e))
-    if a.overwrite:
-        for name in present:
-            p = out / name
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    try:  # the folder is this benchmark's (owner.json: its specification's digest) and locked to the end;
+        # --overwrite deletes the earlier results here, under the lock
+        held.append(claim_folder(out, BENCHMARK_JOB, {"spec": digest_of(spec_of(budget, configs))},
+                                 overwrite=a.overwrite, resume=a.resume, legacy=LEGACY_ENTRIES,
+                                 adopt_legacy=True))
+    except OutputFolderError as e:
+        ap.error(str(e))
     return run(out, budget, configs, backend)
 
 

@@ -383,7 +383,7 @@ def test_tune_refuses_another_agents_or_budgets_study_in_its_out_or_storage(tmp_
     pytest.importorskip("optuna")
     from experiments.tune import main as tune
 
-    out, db = tmp_path / "tune", f"sqlite:///{tmp_path / 'studies.db'}"
+    out, db, new = tmp_path / "tune", f"sqlite:///{tmp_path / 'studies.db'}", tmp_path / "b"
     tune(["--agent", "sac", *TUNE, "--timesteps", "20", "--storage", db, "--out", str(out)])
     best = (out / "best_hyperparams.json").read_bytes()
     assert json.loads((out / OWNER_FILE).read_text())["identity"]["timesteps"] == 20
@@ -392,14 +392,14 @@ def test_tune_refuses_another_agents_or_budgets_study_in_its_out_or_storage(tmp_
                        (["--agent", "sac", "--timesteps", "30", "--out", str(out)],
                         "timesteps: 20 there, 30 now"),
                        # a new --out, the same study in the shared storage: the study's record refuses
-                       (["--agent", "sac", "--timesteps", "30", "--storage", db, "--out", str(tmp_path / "b")],
+                       (["--agent", "sac", "--timesteps", "30", "--storage", db, "--out", str(new)],
                         "study 'sac-example3'")]:
         with pytest.raises(SystemExit) as e:
             tune([*TUNE, *argv])
         err = capsys.readouterr().err.strip().splitlines()[-1]
         assert e.value.code == 2 and what in err, err
     assert (out / "best_hyperparams.json").read_bytes() == best
-    assert not (tmp_path / "b").exists()
+    assert not new.exists()
     import optuna
 
     assert len(optuna.load_study(study_name="sac-example3", storage=db).trials) == 1
@@ -414,4 +414,69 @@ def test_tune_with_a_bad_storage_creates_no_out(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         tune(["--agent", "sac", *TUNE, "--timesteps", "20", "--storage", "bogus://x", "--out", str(out)])
     assert e.value.code == 2 and "bogus://x" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+
+
+# ----------------------------------------------------------------------------- generalization
+@pytest.mark.parametrize("mode", ["--summarize", "--resume"])
+def test_generalization_summarize_or_resume_of_a_missing_folder_creates_nothing(tmp_path, capsys, mode):
+    """Issue 29 defect 7: each left an empty --out."""
+    from experiments.generalization import main
+
+    out = tmp_path / "new" / "gen"
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(out), mode])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and "holds no generalisation benchmark" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "new").exists()
+
+
+def test_generalization_refuses_an_evaluation_folder_instead_of_mixing_files(tmp_path, capsys):
+    from experiments.generalization import main
+
+    owned, legacy = tmp_path / "eval", tmp_path / "old-eval"
+    with claim_folder(owned, "evaluate", {"suite": "envelope-v0"}):
+        (owned / "summary.json").write_text("{}")
+    legacy.mkdir()
+    for name in ("summary.json", "az_cdf.png"):
+        (legacy / name).write_text("x")
+    for d, why in ((owned, "another job's output (evaluate"), (legacy, "files no generalization job wrote")):
+        before = sorted(p.name for p in d.iterdir())
+        for extra in ([], ["--resume"]):
+            with pytest.raises(SystemExit) as e:
+                main(["--out", str(d), *extra])
+            err = capsys.readouterr().err
+            assert e.value.code == 2 and why in err, err
+        assert sorted(p.name for p in d.iterdir()) == before
+    with pytest.raises(SystemExit):  # not even --overwrite deletes files that no job wrote
+        main(["--out", str(legacy), "--overwrite"])
+    assert "not deleted" in capsys.readouterr().err
+    assert sorted(p.name for p in legacy.iterdir()) == ["az_cdf.png", "summary.json"]
+
+
+# ----------------------------------------------------------------------------- benchmark
+def test_benchmark_refuses_an_evaluation_folder_and_unrelated_files(tmp_path, capsys):
+    from experiments import benchmark as bm
+
+    owned, other = tmp_path / "eval", tmp_path / "notes"
+    with claim_folder(owned, "evaluate", {"suite": "envelope-v0"}):
+        (owned / "summary.json").write_text("{}")
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    for d, why in ((owned, "another job's output (evaluate"), (other, "files no benchmark job wrote")):
+        for extra in ([], ["--resume"]):
+            with pytest.raises(SystemExit) as e:
+                bm.main(["--out", str(d), "--quick", *extra])
+            err = capsys.readouterr().err
+            assert e.value.code == 2 and why in err, err
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+    assert json.loads((owned / "summary.json").read_text()) == {}
+
+
+def test_benchmark_replot_of_a_missing_folder_creates_nothing(tmp_path, capsys):
+    from experiments import benchmark as bm
+
+    with pytest.raises(SystemExit) as e:
+        bm.main(["--out", str(tmp_path / "new" / "b"), "--replot"])
+    assert e.value.code == 2 and "holds no benchmark" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
