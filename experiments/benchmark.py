@@ -42,7 +42,15 @@ from agents.hyperparams import SACConfig, check_int, read_hyperparams_file
 from agents.output_folder import ClaimedFolder, OutputFolderError, check_job, claim_folder, digest_of
 from agents.sac import AGENT_KINDS, agent_config
 from experiments.backend import Backend, add_backend_arguments, run_jobs
-from experiments.cli import add_algo_argument, check_out_dir, int_arg, with_algo
+from experiments.cli import (
+    TIMESTEPS_MAX,
+    add_algo_argument,
+    check_in_file,
+    check_out_dir,
+    int_arg,
+    require_modules,
+    with_algo,
+)
 from experiments.plotting import save_figure
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import INDEX_KEYS
@@ -79,7 +87,7 @@ class Budget:
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        check_int("timesteps", self.timesteps, 1)
+        check_int("timesteps", self.timesteps, 1, TIMESTEPS_MAX)
         check_int("seeds", self.seeds, 1, 1000)
         check_int("eval_seeds", self.eval_seeds, 1, 1000)
         check_int("workers", self.workers, 1, 256)
@@ -305,7 +313,7 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--quick", action="store_true", help="smoke run: tiny budget, short episodes")
-    ap.add_argument("--timesteps", type=int_arg(1), default=None)
+    ap.add_argument("--timesteps", type=int_arg(1, TIMESTEPS_MAX), default=None)
     ap.add_argument("--seeds", type=int_arg(1, 1000), default=None)
     ap.add_argument("--eval-seeds", type=int_arg(1, 1000), default=None)
     ap.add_argument("--workers", type=int_arg(1, 256), default=None)
@@ -337,7 +345,11 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
                                   "another directory")
         budget = Budget.of(a.quick, timesteps=a.timesteps, seeds=a.seeds, eval_seeds=a.eval_seeds,
                            workers=a.workers, scenarios=a.scenarios)
+        if a.hyperparams:
+            check_in_file(a.hyperparams, option="--hyperparams")
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
+        if a.backend == "ray":
+            require_modules({"ray": "--backend ray"})
         configs = agent_configs(budget.quick, with_algo(sections, a.algo, list(LEARNED)))
         backend = Backend(a.backend, budget.workers, a.address, a.max_retries)
         if a.resume:

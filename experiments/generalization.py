@@ -66,12 +66,13 @@ from agents.output_folder import (
 )
 from agents.residual import BASES
 from agents.sac import AGENT_KINDS, agent_config
+from agents.training import TIMESTEPS_MAX
 from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
-from experiments.cli import add_algo_argument, check_out_dir, with_algo
+from experiments.cli import add_algo_argument, check_in_file, check_out_dir, require_modules, with_algo
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS
-from hydro_env.suites import SUITES
+from hydro_env.suites import SUITES, SuiteFileError
 from hydro_env.validation import check_choice
 
 DEFAULT_CONFIG = Path(__file__).parent / "configs" / "generalization.json"
@@ -156,7 +157,7 @@ class GeneralizationConfig:
 
         check_choice("family", self.family, FAMILY_NAMES)
         check_choice("base", self.base, BASES)
-        check_int("timesteps", self.timesteps, 1)
+        check_int("timesteps", self.timesteps, 1, TIMESTEPS_MAX)
         check_int("checkpoint_every", self.checkpoint_every, 0)
         check_int("workers", self.workers, 1, 256)
         check_int("fixed_trajectory.eval_seeds", self.fixed_eval_seeds, 1, 1000)
@@ -203,6 +204,41 @@ class GeneralizationConfig:
             raise ValueError(f"{source}: the entry {e.args[0]!r} is missing") from None
         except TypeError as e:
             raise ValueError(f"{source}: {e}") from None
+
+    @classmethod
+    def from_spec(cls, spec: Any, source: str = SPEC_FILE) -> GeneralizationConfig:
+        """The configuration a stored specification (:meth:`spec`) describes, enough to summarise its
+        results: the hyperparameters are the spec's per group, not per agent, so they are left at
+        the defaults (a summary does not read them). Raises ResultFileError naming ``source``."""
+        try:
+            if not isinstance(spec, dict):
+                raise TypeError(f"a JSON object is wanted, got {type(spec).__name__}")
+            learned = tuple(LearnedGroup(name=g["name"], agent=g["agent"], seeds=g["seeds"], base=g["base"],
+                                         curriculum=g.get("curriculum"), select=g.get("select"))
+                            for g in spec["learned"])
+            return cls(family=spec["family"], base=spec["base"], timesteps=spec["timesteps"],
+                       learned=learned, scripted=tuple(spec["scripted"]), suites=tuple(spec["suites"]),
+                       checkpoint_every=spec["checkpoint_every"], suite_limit=spec["suite_limit"],
+                       fixed_scenarios=tuple(spec["fixed_scenarios"]),
+                       fixed_eval_seeds=spec["fixed_eval_seeds"],
+                       fixed_overrides=dict(spec["fixed_overrides"]),
+                       ilc_iterations=tuple(spec["ilc_iterations"]))
+        except KeyError as e:
+            raise ResultFileError(f"{source}: the entry {e.args[0]!r} is missing") from None
+        except (TypeError, ValueError, AttributeError) as e:
+            raise ResultFileError(f"{source}: {e}") from None
+
+    def optional_modules(self, backend: str = "process") -> dict[str, str]:
+        """The optional modules (experiments.cli.OPTIONAL_MODULES) the benchmark's jobs import, each
+        with what needs it: SBX and JAX for a group on algo = "sbx", Ray for the ray backend."""
+        needs: dict[str, str] = {}
+        if backend == "ray":
+            needs["ray"] = "--backend ray"
+        for g in self.learned:
+            if agent_config(g.agent, {g.agent: self.hyperparameters.get(g.agent, {})}).algo == "sbx":
+                needs.setdefault("sbx", f"learned group {g.name!r} (algo = 'sbx')")
+                needs.setdefault("jax", f"learned group {g.name!r} (algo = 'sbx')")
+        return needs
 
     @classmethod
     def read(cls, path: str | Path) -> GeneralizationConfig:
@@ -339,16 +375,79 @@ def run_generalization_job(job: dict[str, Any]) -> dict[str, Any]:
     return JOB_KINDS[job["kind"]](job)
 
 
+class ResultFileError(ValueError):
+    """A damaged input of the benchmark (a job's result, the stored specification, a training log);
+    the one-line message names the file and what is wrong."""
+
+
+def read_json_file(path: Path, what: str) -> Any:
+    """The JSON in ``path``; ResultFileError naming the file (``what`` it is) when it cannot be read."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise ResultFileError(f"{path}: the {what} cannot be read ({e})") from None
+    except json.JSONDecodeError as e:
+        raise ResultFileError(f"{path}: the {what} is not valid JSON ({e}): it is truncated or damaged; "
+                              "delete it and --resume to run its job again") from None
+
+
+def _episodes(path: Path, where: str, value: Any, n: int) -> None:
+    """``value`` must be a list of at least ``n`` episode results (Az, failed, violated)."""
+    if not isinstance(value, list) or len(value) < n:
+        got = f"{len(value)} entries" if isinstance(value, list) else type(value).__name__
+        raise ResultFileError(f"{path}: {where} must list at least {n} episode results, got {got}")
+    for i, m in enumerate(value):
+        if not (isinstance(m, dict) and all(k in m for k in ("Az", "failed", "violated"))
+                and isinstance(m["Az"], int | float) and not isinstance(m["Az"], bool)):
+            raise ResultFileError(f"{path}: {where}[{i}] is not an episode result (Az, failed, violated)")
+
+
+def check_result(job: dict[str, Any], r: Any, conditions: dict[str, int]) -> None:
+    """A job's result file holds what the summary reads from it (``conditions``: the number of
+    conditions of each suite), else ResultFileError naming the file and the entry."""
+    path = Path(job["path"])
+    if not isinstance(r, dict):
+        raise ResultFileError(f"{path}: a JSON object is wanted, got {type(r).__name__}")
+    if job["kind"] == "ilc":
+        its = r.get("iterations")
+        if not (isinstance(its, list) and its and all(
+                isinstance(m, dict) and all(k in m for k in ("iteration", "Az", "violated")) for m in its)):
+            raise ResultFileError(f"{path}: 'iterations' must list the ILC iterations (iteration, Az, "
+                                  "violated)")
+        for key in ("base", "seeds"):
+            if key not in r:
+                raise ResultFileError(f"{path}: the entry {key!r} is missing")
+        return
+    for key in ("suites", "fixed"):
+        if not isinstance(r.get(key), dict):
+            raise ResultFileError(f"{path}: the entry {key!r} is missing or not an object")
+    for suite in job["suites"]:
+        _episodes(path, f"suites[{suite!r}]", r["suites"].get(suite), conditions[suite])
+    for s in job["fixed"]:
+        _episodes(path, f"fixed[{s!r}]", r["fixed"].get(s), 1)
+    sel = r.get("selection")
+    if sel is not None and not (isinstance(sel, dict) and "chosen_step" in sel):
+        raise ResultFileError(f"{path}: 'selection' must hold 'chosen_step'")
+
+
 def load_results(jobs: list[dict[str, Any]]) -> dict[str, Any]:
     """The finished jobs' results: {"scripted": {name: r}, "ilc": {scenario: r}, "learned":
-    {group: {seed: r}}}, and the jobs missing."""
+    {group: {seed: r}}}, and the jobs missing. Each file is checked (check_result): a damaged one
+    raises ResultFileError naming it."""
+    from hydro_env.suites import load_data
+
     out: dict[str, Any] = {"scripted": {}, "ilc": {}, "learned": {}, "missing": []}
+    counts: dict[str, int] = {}
     for job in jobs:
         p = Path(job["path"])
         if not p.is_file():
             out["missing"].append(job["path"])
             continue
-        r = json.loads(p.read_text())
+        for suite in job.get("suites", ()):
+            if suite not in counts:
+                counts[suite] = len(load_data(suite)["conditions"][:job["suite_limit"]])
+        r = read_json_file(p, "job result")
+        check_result(job, r, counts)
         if job["kind"] == "scripted":
             out["scripted"][job["name"]] = r
         elif job["kind"] == "ilc":
@@ -553,8 +652,9 @@ def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig) -> list[str]:
-    from experiments.benchmark import learning_curves
+def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig,
+            logs: dict[str, Curves] | None = None) -> list[str]:
+    """The figures; ``logs`` are the groups' learning curves (default: read_learning_curves)."""
     from experiments.plotting import save_figure
 
     files = []
@@ -583,7 +683,8 @@ def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig) -> li
             files.append(save_figure(out / f"scatter_{suite}.png", f"{suite}: {best} against {base}",
                                      f"{base} Az (m)", f"{best} Az (m)", scatter, logy=True))
 
-    logs = {g.name: learning_curves(sorted((out / "runs" / g.slug).glob("seed*"))) for g in cfg.learned}
+    if logs is None:
+        logs = read_learning_curves(cfg, out)
 
     def curves(ax: Any) -> None:
         for name, cs in logs.items():
@@ -622,14 +723,37 @@ def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig) -> li
     return files
 
 
+Curves = list[tuple[np.ndarray, np.ndarray]]
+
+
+def read_learning_curves(cfg: GeneralizationConfig, out: Path) -> dict[str, Curves]:
+    """Each group's training logs (``monitor.csv``: reward and length per episode); a damaged log
+    raises ResultFileError naming it."""
+    from experiments.benchmark import learning_curves
+
+    logs: dict[str, Curves] = {}
+    for g in cfg.learned:
+        logs[g.name] = []
+        for d in sorted((out / "runs" / g.slug).glob("seed*")):
+            try:
+                logs[g.name] += learning_curves([d])
+            except (UnicodeDecodeError, ValueError, IndexError, OSError) as e:
+                raise ResultFileError(f"{d / 'monitor.csv'}: not a training log (Monitor rows r,l,t): "
+                                      f"{type(e).__name__}: {e}") from None
+    return logs
+
+
 def write_outputs(cfg: GeneralizationConfig, jobs: list[dict[str, Any]], out: Path, meta: dict[str, Any],
                   draw: bool = True) -> dict[str, Any]:
+    """summary.json, summary.md and (``draw``) the figures. Every input (results, training logs) is
+    read and checked before the first file is written: a damaged one leaves the folder as it was."""
     summary = summarize(cfg, load_results(jobs), meta)
+    text = markdown(summary, cfg)
+    logs = read_learning_curves(cfg, out) if draw and summary["suites"] else None
+    if logs is not None:
+        summary["meta"]["figures"] = figures(summary, out, cfg, logs)
     atomic_write_json(out / "summary.json", summary)
-    atomic_write_text(out / "summary.md", markdown(summary, cfg))
-    if draw and summary["suites"]:
-        summary["meta"]["figures"] = figures(summary, out, cfg)
-        atomic_write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.md", text)
     return summary
 
 
@@ -654,7 +778,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="the budget and design (JSON)")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="the budget and design (JSON; default experiments/configs/generalization.json; "
+                         "with --summarize, the specification stored in --out)")
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--overwrite", action="store_true", help="delete DIR's earlier results first")
     mode.add_argument("--resume", action="store_true", help="run only the jobs without a result")
@@ -665,13 +791,23 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
                     help="worker processes or local Ray CPUs (default: the configuration's)")
     add_algo_argument(ap)
     a = ap.parse_args(argv)
+    config_path: Path | None = None
     try:
-        cfg = GeneralizationConfig.read(a.config)
+        if a.summarize and a.config is None and (a.out / SPEC_FILE).is_file():
+            # the specification the benchmark stored beside its results (a custom configuration's too)
+            stored = a.out / SPEC_FILE
+            cfg = GeneralizationConfig.from_spec(read_json_file(stored, "benchmark specification"),
+                                                 source=str(stored))
+        else:
+            config_path = check_in_file(DEFAULT_CONFIG if a.config is None else a.config, option="--config")
+            cfg = GeneralizationConfig.read(config_path)
         if a.algo is not None:  # over the configuration file's sections
             agents = sorted({g.agent for g in cfg.learned})
             cfg = dataclasses.replace(cfg, hyperparameters=with_algo(cfg.hyperparameters, a.algo, agents))
         if a.workers is None:
             a.workers = cfg.workers
+        if not a.summarize:  # every optional dependency of the jobs, before any work
+            require_modules(cfg.optional_modules(a.backend))
         backend = backend_from_args(a)
         out = check_out_dir(a.out, option="--out", create=False)  # made by the claim, once all is checked
     except (ValueError, TypeError, FileNotFoundError) as e:
@@ -688,9 +824,13 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
     if a.resume or a.summarize:
         if not spec_path.is_file():
             ap.exit(2, f"{ap.prog}: error: {out} holds no generalisation benchmark ({SPEC_FILE} missing)\n")
-        if json.loads(spec_path.read_text()) != json.loads(json.dumps(cfg.spec())):
-            ap.exit(2, f"{ap.prog}: error: {spec_path} differs from {a.config}: the benchmark in {out} has "
-                       "another budget or design; use --overwrite or another --out\n")
+        try:
+            stored_spec = read_json_file(spec_path, "benchmark specification")
+        except ResultFileError as e:
+            ap.exit(2, f"{ap.prog}: error: {e}\n")
+        if config_path is not None and stored_spec != json.loads(json.dumps(cfg.spec())):
+            ap.exit(2, f"{ap.prog}: error: {spec_path} differs from {config_path}: the benchmark in {out} "
+                       "has another budget or design; use --overwrite or another --out\n")
     elif present and not a.overwrite:
         ap.exit(2, f"{ap.prog}: error: {out} holds a benchmark's results {present}: --resume it, or "
                    "--overwrite\n")
@@ -705,17 +845,26 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
     jobs = make_jobs(cfg, out)
     command = "python -m experiments.generalization " + " ".join(sys.argv[1:] if argv is None else argv)
-    meta = {"command": command, "config": _as_recorded(a.config), "machine": f"{platform.machine()}, "
+    recorded = _as_recorded(config_path) if config_path is not None else f"{SPEC_FILE} (stored in --out)"
+    meta = {"command": command, "config": recorded, "machine": f"{platform.machine()}, "
             f"{os.cpu_count()} CPUs, {platform.processor() or platform.platform()}",
             "backend": backend.name, "workers": backend.workers, "jobs": len(jobs)}
     if a.summarize:
         meta["wall_time_s"] = float("nan")
         old = out / "summary.json"
         if old.is_file():  # the run's command and wall time stay; this command is recorded beside them
-            before = json.loads(old.read_text()).get("meta", {})
+            try:
+                before = read_json_file(old, "summary").get("meta", {})
+            except (ResultFileError, AttributeError):  # a damaged output: replaced, nothing kept from it
+                before = {}
             meta.update(wall_time_s=before.get("wall_time_s", meta["wall_time_s"]),
                         command=before.get("command", command), summarized_by=command)
-        return write_outputs(cfg, jobs, out, meta)
+            if config_path is None:
+                meta["config"] = before.get("config", meta["config"])
+        try:
+            return write_outputs(cfg, jobs, out, meta)
+        except (ResultFileError, SuiteFileError) as e:  # every input is read before the first write
+            ap.exit(2, f"{ap.prog}: error: {e}\n")
     atomic_write_json(spec_path, cfg.spec())
     for sub in ("runs", "scripted", "ilc"):
         (out / sub).mkdir(exist_ok=True)
