@@ -351,6 +351,9 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
         if a.backend == "ray":
             require_modules({"ray": "--backend ray"})
         configs = agent_configs(budget.quick, with_algo(sections, a.algo, list(LEARNED)))
+        for agent, c in configs.items():  # every optional dependency before any work
+            if c.algo == "sbx":
+                require_modules({"sbx": f"{agent} (algo = 'sbx')", "jax": f"{agent} (algo = 'sbx')"})
         backend = Backend(a.backend, budget.workers, a.address, a.max_retries)
         if a.resume:
             check_resumable(out, spec_of(budget, configs))

@@ -188,7 +188,7 @@ EVALUATE_ENTRIES = ("summary.json", "summary.md", "run.json", "az_cdf.png", "env
 
 def main(argv: list[str] | None = None) -> int:
     from experiments.backend import add_backend_arguments, backend_from_args
-    from experiments.cli import OutPathError, check_out_dir, int_arg
+    from experiments.cli import OutPathError, check_out_dir, int_arg, require_modules
 
     p = argparse.ArgumentParser(prog="python -m experiments.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("--suite", required=True, choices=SUITES)
@@ -208,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         backend = backend_from_args(args)
+        if args.backend == "ray" and args.agent:  # the agents' jobs go to Ray: checked before any work
+            require_modules({"ray": "--backend ray"})
     except ValueError as e:
         p.error(str(e))
     if not args.controller and not args.agent:

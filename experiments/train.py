@@ -36,6 +36,7 @@ from experiments.cli import (
     check_in_file,
     check_out_dir,
     int_arg,
+    require_modules,
     seed_arg,
     with_algo,
 )
@@ -107,6 +108,8 @@ def main(argv: list[str] | None = None) -> None:
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
         sections = with_algo(sections, a.algo, [a.agent])
         config = agent_config(a.agent, sections, parse_set(a.set))
+        if config.algo == "sbx":  # from --hyperparams or --set too, not only --algo
+            require_modules({"sbx": "algo = 'sbx'", "jax": "algo = 'sbx'"})
         overrides = parse_set(a.scenario_set, "--scenario-set")
         curriculum = None if a.curriculum is None else parse_curriculum(a.curriculum)
         scenario = a.scenario or (None if a.family else "example3")

@@ -358,3 +358,13 @@ def test_u_max_is_bounded_with_the_field_and_range_named():
     want = r"^u_max = 1e\+300 is outside the allowed range \(0\.0, 1000000\.0\]$"
     with pytest.raises(ValueError, match=want):
         gym.make("HydroServo-v0", u_max=1e300)
+
+
+def test_train_checks_the_jax_extra_of_a_hyperparameter_set_before_any_work(tmp_path, capsys, monkeypatch):
+    """Item 5 in train: algo = "sbx" from --set (not only --algo) without SBX (simulated)."""
+    from experiments import cli
+
+    monkeypatch.setattr(cli, "module_installed", lambda name: name not in ("sbx", "jax"))
+    msg = _refused(capsys, lambda: _train_cli(tmp_path / "run", "--timesteps", "100", "--set", "algo=sbx"))
+    assert "algo = 'sbx' needs SBX" in msg and ".[jax]" in msg
+    assert not (tmp_path / "run").exists()
