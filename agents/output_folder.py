@@ -333,6 +333,17 @@ def _remove_made(made: list[Path]) -> None:
             return
 
 
+def hold_folder(folder: str | os.PathLike, job: str) -> ClaimedFolder:
+    """Lock an existing folder of another job without claiming it (no ownership check, no record):
+    for a study that adds its files to that job's folder, as compare_backends to a benchmark's. A
+    folder another process holds is refused (FolderLockedError, one line)."""
+    path = Path(folder)
+    if not path.is_dir():
+        raise OutputFolderError(f"{path} is not an existing folder")
+    owner = Owner(job, {})
+    return ClaimedFolder(path, owner, _lock(path, owner))
+
+
 def held_by(folder: str | os.PathLike) -> int | None:
     """The pid of the live process holding ``folder``'s lock, None where none does (a probe: it
     takes and gives back the lock, creating nothing where there is no lock file)."""

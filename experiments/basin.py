@@ -32,7 +32,9 @@ import numpy as np
 
 from agents.c1 import S_M3, S_N2, C1Params, c1_aw_params
 from agents.controller import make_controller
+from agents.output_folder import OutputFolderError, claim_folder
 from agents.rollout import L_E, L_T, L_U, Trajectory, rollout
+from experiments.cli import OutPathError, check_out_dir
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import tracking_indices
 from hydro_env.reference import SineReference
@@ -311,10 +313,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--out", required=True, type=Path, help="output directory")
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--no-suites", action="store_true", help="skip envelope-v0 / envelope-ood-v0")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="delete the output of another configuration (or job) in --out first")
     args = ap.parse_args(argv)
+    try:  # the folder is this job's (owner.json) and locked while it writes, from the start
+        out = check_out_dir(args.out, option="--out", create=False)
+        claim = claim_folder(out, "basin", {"figures": not args.no_figures, "suites": not args.no_suites},
+                             overwrite=args.overwrite, legacy=("basin.json", "summary.txt", "*.png"))
+    except (OutPathError, OutputFolderError) as e:
+        ap.error(str(e))
+    with claim:
+        return _run(args, out)
+
+
+def _run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     t0 = time.perf_counter()
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"seed": SEED, "n_starts": N_STARTS, "margin": MARGIN,
                            "hold_factor": HOLD_FACTOR, "sweep_factor": SWEEP_FACTOR}
     timings: dict[str, float] = {}

@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from agents.output_folder import Owner, check_folder, claim_folder, hold_folder
 from experiments.cli import check_out_dir
 
 INDICES = ("Mz", "Az", "Sz")
@@ -125,17 +126,28 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--a", required=True, type=Path, help="the first benchmark folder (e.g. torch)")
     ap.add_argument("--b", required=True, type=Path, help="the second benchmark folder (e.g. sbx)")
     ap.add_argument("--out", type=Path, default=None, help="default: the --b folder")
+    ap.add_argument("--overwrite", action="store_true", help="delete another job's output in --out first")
     args = ap.parse_args(argv)
+    # the default --out is the --b benchmark's folder: the comparison joins its files under its lock;
+    # another --out belongs to this comparison of these two folders
+    annex = args.out is None or args.out.resolve() == args.b.resolve()
+    owner = Owner("compare_backends", {"a": str(args.a.resolve()), "b": str(args.b.resolve())})
+    legacy = ("backend_comparison.json", "backend_comparison.md")
     try:
-        out = check_out_dir(args.out or args.b, option="--out")
+        out = check_out_dir(args.out or args.b, option="--out", create=False)
         c = compare(_read(args.a), _read(args.b))
-    except (FileNotFoundError, ValueError) as e:
+        if not annex:
+            check_folder(out, owner, overwrite=args.overwrite, legacy=legacy)
+        claim = (hold_folder(out, owner.job) if annex else
+                 claim_folder(out, owner.job, owner.identity, overwrite=args.overwrite, legacy=legacy))
+    except (FileNotFoundError, ValueError) as e:  # OutputFolderError is a ValueError
         ap.error(str(e))
     from hydro_env.atomic import atomic_write_json, atomic_write_text
 
-    atomic_write_json(out / "backend_comparison.json", c)
     md = markdown(c, str(args.a), str(args.b))
-    atomic_write_text(out / "backend_comparison.md", md)
+    with claim:
+        atomic_write_json(out / "backend_comparison.json", c)
+        atomic_write_text(out / "backend_comparison.md", md)
     print(md)
     return c
 

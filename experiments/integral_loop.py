@@ -30,6 +30,7 @@ import numpy as np
 
 from agents.evaluation import evaluate_policy
 from agents.integral_loop import IntegralLoop
+from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.sac import agent_config
 from agents.suite_evaluation import condition_result
 from agents.training import residual_env
@@ -140,6 +141,8 @@ def markdown(summary: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--overwrite", action="store_true",
+                    help="delete the output of another configuration (or job) in --out first")
     ap.add_argument("--gains", type=float, nargs="+", default=[1.0, 2.0, 4.0, 6.0, 8.0, 12.0])
     ap.add_argument("--tune-draws", type=int, default=32)
     ap.add_argument("--tau", type=float, default=1.0, help="the error history's time constant [s]")
@@ -155,11 +158,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if a.suite_limit is not None and a.suite_limit < 1:
         ap.error(f"--suite-limit = {a.suite_limit}: allowed an integer >= 1")
     try:
-        out = check_out_dir(a.out, option="--out")
+        out = check_out_dir(a.out, option="--out", create=False)  # made once the results are there
         cfg = loop_config(a.tau, a.filter_hz)
         for g in a.gains:  # validated before any work
             IntegralLoop(g)
-    except (OutPathError, TypeError, ValueError) as e:
+        owner = Owner("integral_loop", {"gains": a.gains, "tune_draws": a.tune_draws, "tau": a.tau,
+                                        "filter_hz": a.filter_hz, "fixed_seeds": a.fixed_seeds,
+                                        "suite_limit": a.suite_limit})
+        check_folder(out, owner, overwrite=a.overwrite, legacy=("summary.json", "summary.md"))
+    except (OutPathError, OutputFolderError, TypeError, ValueError) as e:
         ap.error(str(e))
     t0 = time.perf_counter()
     tuning = tune(cfg, a.gains, a.tune_draws)
@@ -172,8 +179,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                        "wall_s": time.perf_counter() - t0, "tau_s": a.tau, "filter_hz": a.filter_hz,
                        "suite_limit": a.suite_limit,
                        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"}
-    atomic_write_json(out / "summary.json", summary)
-    atomic_write_text(out / "summary.md", markdown(summary))
+    try:
+        claim = claim_folder(out, owner.job, owner.identity, overwrite=a.overwrite,
+                             legacy=("summary.json", "summary.md"))
+    except OutputFolderError as e:  # another process took the folder meanwhile
+        ap.exit(2, f"{ap.prog}: error: {e}\n")
+    with claim:
+        atomic_write_json(out / "summary.json", summary)
+        atomic_write_text(out / "summary.md", markdown(summary))
     print(markdown(summary))
     return summary
 

@@ -34,8 +34,9 @@ from agents.c1 import (
     S_N2,
 )
 from agents.controller import make_controller
+from agents.output_folder import OutputFolderError, claim_folder
 from agents.rollout import L_E, L_F1, L_F2, L_P1, L_P2, L_T, L_U, L_Y, L_YD, Trajectory, rollout
-from experiments.cli import out_dir_arg
+from experiments.cli import OutPathError, check_out_dir
 from experiments.plotting import save_figure
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import tracking_indices
@@ -250,14 +251,37 @@ def table2(ex1: dict[str, Any], ex3: dict[str, Any], beyond: dict[str, Any] | No
     return "\n".join(lines) + "\n"
 
 
+PAPER_ENTRIES = ("summary.json", "table2.md", "variants.json", "*.png")  # a folder's before owner.json
+
+
+def _out_arg(path: str) -> Path:
+    """argparse ``type=`` for --out: checked at parse time, created only by the folder's claim."""
+    try:
+        return check_out_dir(path, option="", create=False)
+    except OutPathError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", required=True, type=out_dir_arg,
-                    help="output directory (checked, and created, before any work)")
+    ap.add_argument("--out", required=True, type=_out_arg,
+                    help="output directory (checked, claimed and created before any work)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="delete the output of another configuration (or job) in --out first")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     args = ap.parse_args(argv)
-    t0 = time.perf_counter()
     out: Path = args.out
+    try:  # the folder is this job's (owner.json) and locked while it writes, from the start
+        claim = claim_folder(out, "reproduce_paper", {"figures": not args.no_figures},
+                             overwrite=args.overwrite, legacy=PAPER_ENTRIES)
+    except OutputFolderError as e:
+        ap.error(str(e))
+    with claim:
+        return _reproduce(out, args.no_figures)
+
+
+def _reproduce(out: Path, no_figures: bool) -> dict[str, Any]:
+    t0 = time.perf_counter()
     r1, runs1, _ = example1()
     r2, runs2, _ = example2()
     r3, runs3, sc3 = example3()
@@ -266,7 +290,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     beyond = {"C1-AW": _indices(runs3["C1-AW"], sc3)}
     atomic_write_text(out / "table2.md", table2(r1, r3, beyond))
     atomic_write_json(out / "variants.json", variants())
-    figs = [] if args.no_figures else figures(out, runs1, runs2, runs3, sc3)
+    figs = [] if no_figures else figures(out, runs1, runs2, runs3, sc3)
     dt = time.perf_counter() - t0
     print(table2(r1, r3, beyond))
     e_tp = [abs(r["e_at_tP_m"]) for r in r2["runs"] if r["e_at_tP_m"] is not None]

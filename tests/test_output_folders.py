@@ -480,3 +480,69 @@ def test_benchmark_replot_of_a_missing_folder_creates_nothing(tmp_path, capsys):
         bm.main(["--out", str(tmp_path / "new" / "b"), "--replot"])
     assert e.value.code == 2 and "holds no benchmark" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
+
+
+# ----------------------------------------------------------------------------- the other jobs
+def _jobs() -> list:
+    from experiments import basin, compare_backends, ilc, integral_loop, reproduce_paper
+
+    return [(basin.main, ["--no-figures", "--no-suites"]),
+            (ilc.main, ["--scenario", "example3", "--iterations", "0"]),
+            (integral_loop.main, ["--tune-draws", "1", "--fixed-seeds", "1", "--suite-limit", "1"]),
+            (reproduce_paper.main, ["--no-figures"]),
+            (compare_backends.main, ["--a", str(ROOT / "results" / "benchmark"),
+                                     "--b", str(ROOT / "results" / "benchmark-sbx")])]
+
+
+@pytest.mark.parametrize("index", range(5), ids=["basin", "ilc", "integral_loop", "reproduce_paper",
+                                                 "compare_backends"])
+def test_every_job_refuses_another_jobs_folder_and_unrelated_files(tmp_path, capsys, index):
+    """Issue 29 defect 1 for the jobs beside evaluate: each wrote its files into any folder."""
+    main, argv = _jobs()[index]
+    owned, other = tmp_path / "eval", tmp_path / "notes"
+    with claim_folder(owned, "evaluate", {"suite": "envelope-v0"}):
+        (owned / "summary.json").write_text("{}")
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    for d, why in ((owned, "another job's output (evaluate"), (other, "not deleted")):
+        for extra in ([], ["--overwrite"]) if d == other else ([],):
+            with pytest.raises(SystemExit) as e:
+                main([*argv, "--out", str(d), *extra])
+            err = capsys.readouterr().err
+            assert e.value.code == 2 and why in err, err
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+    assert json.loads((owned / "summary.json").read_text()) == {} and read_owner(owned).job == "evaluate"
+
+
+def test_a_refused_compare_backends_creates_no_out(tmp_path, capsys):
+    from experiments import compare_backends
+
+    out = tmp_path / "new" / "cmp"
+    with pytest.raises(SystemExit) as e:
+        compare_backends.main(["--a", str(tmp_path / "x"), "--b", str(tmp_path / "y"), "--out", str(out)])
+    assert e.value.code == 2 and not (tmp_path / "new").exists()
+
+
+def test_an_ilc_folder_keeps_other_results_and_overwrite_clears_only_another_jobs(tmp_path):
+    from experiments import ilc
+
+    d = tmp_path / "ilc"
+    run = ["--scenario", "example3", "--iterations", "0", "--out", str(d)]
+    ilc.main([*run, "--base", "C1"])
+    ilc.main([*run, "--base", "C1-AW", "--overwrite"])  # the folder is ilc's: --overwrite deletes nothing
+    assert {"ilc_example3_C1.json", "ilc_example3_C1-AW.json"} <= {p.name for p in d.iterdir()}
+
+
+def test_hold_folder_locks_another_jobs_folder_without_claiming_it(tmp_path):
+    from agents.output_folder import hold_folder
+
+    d = tmp_path / "bench"
+    with claim_folder(d, "benchmark", {"spec": "abc"}):
+        pass
+    with hold_folder(d, "compare_backends"):
+        with pytest.raises(FolderLockedError, match=str(os.getpid())):
+            claim_folder(d, "benchmark", {"spec": "abc"})
+    assert read_owner(d).job == "benchmark"
+    with pytest.raises(OutputFolderError, match="not an existing folder"):
+        hold_folder(tmp_path / "missing", "compare_backends")
+    assert not (tmp_path / "missing").exists()
