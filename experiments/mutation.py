@@ -37,6 +37,9 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from experiments.cli import out_file_arg
+from hydro_env.atomic import atomic_write_text
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -251,7 +254,8 @@ def run_mutant(mu: Mutant, tree: Path, timeout: float) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default="results/mutation.json", help="result file (JSON)")
+    ap.add_argument("--out", type=out_file_arg, default="results/mutation.json",
+                    help="result file (JSON; checked before the mutants run, written atomically)")
     ap.add_argument("--only", nargs="*", default=None,
                     help="run the mutants whose name starts with one of these prefixes")
     ap.add_argument("--jobs", type=int, default=1, help="mutants run at once, each in its own copy")
@@ -317,8 +321,7 @@ def main(argv: list[str] | None = None) -> dict:
         "mutants": rows,
     }
     out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out, json.dumps(summary, indent=2) + "\n")  # complete or absent
     print(f"score {killed}/{len(counted)} = {summary['score']}; survived {summary['survived']}; "
           f"equivalent {summary['equivalent']}; stale {summary['stale']} -> {out}")
     return summary

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from agents.evaluation import RunEvaluator
+from experiments.cli import out_file_arg
 from hydro_env.atomic import atomic_write_json
 from hydro_env.suites import SUITES, load, load_data
 
@@ -58,7 +59,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--field", default="error_mean")
     ap.add_argument("--suite", default="envelope-v0", choices=SUITES)
     ap.add_argument("--conditions", type=int, default=8)
-    ap.add_argument("--out", type=Path, default=None, help="also write the figures to this JSON file")
+    ap.add_argument("--out", type=out_file_arg, default=None,
+                    help="also write the figures to this JSON file (checked before the work)")
     a = ap.parse_args(argv)
     if a.conditions < 1:
         ap.error(f"--conditions = {a.conditions}: allowed an integer >= 1")

@@ -24,6 +24,7 @@ import numpy as np
 
 from agents.evaluation import RunEvaluator, evaluate_residual
 from agents.integral_loop import IntegralLoop
+from experiments.cli import out_file_arg
 from hydro_env.atomic import atomic_write_json
 from hydro_env.families import get_family
 from hydro_env.family import scenario_from_draw
@@ -65,7 +66,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--runs", required=True, type=Path, help="a learned group's folder of seedK runs")
     ap.add_argument("--draws", type=int, default=16)
     ap.add_argument("--gain", type=float, default=6.0, help="the loop's k (results/integral-loop: 6)")
-    ap.add_argument("--out", type=Path, default=None, help="also write the figures to this JSON file")
+    ap.add_argument("--out", type=out_file_arg, default=None,
+                    help="also write the figures to this JSON file (checked before the work)")
     a = ap.parse_args(argv)
     if a.draws < 1:
         ap.error(f"--draws = {a.draws}: allowed an integer >= 1")

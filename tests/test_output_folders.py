@@ -546,3 +546,19 @@ def test_hold_folder_locks_another_jobs_folder_without_claiming_it(tmp_path):
     with pytest.raises(OutputFolderError, match="not an existing folder"):
         hold_folder(tmp_path / "missing", "compare_backends")
     assert not (tmp_path / "missing").exists()
+
+
+@pytest.mark.parametrize("module, argv", [("mutation", ["--check"]), ("policy_slope", ["--run", "x"]),
+                                          ("training_return", ["--runs", "x"])])
+def test_the_studies_check_their_out_file_before_any_work(tmp_path, capsys, module, argv):
+    """A folder or a path under a file as --out: refused at parse time (the work never starts)."""
+    import importlib
+
+    main = importlib.import_module(f"experiments.{module}").main
+    a_file = tmp_path / "taken.json"
+    a_file.write_text("{}")
+    for out in (tmp_path, a_file / "r.json"):
+        with pytest.raises(SystemExit) as e:
+            main([*argv, "--out", str(out)])
+        assert e.value.code == 2 and "argument --out: " in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken.json"]
