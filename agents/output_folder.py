@@ -232,6 +232,7 @@ class ClaimedFolder:
         self.path = path
         self.owner = owner
         self._fd: int | None = fd
+        self._pid = os.getpid()
 
     @property
     def held(self) -> bool:
@@ -241,8 +242,9 @@ class ClaimedFolder:
         """Give the lock back (the OS does it at exit too); the lock file stays (see the module doc)."""
         if self._fd is not None:
             fd, self._fd = self._fd, None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_UN)
+            try:  # a forked worker shares the lock with its parent: it only closes its copy
+                if os.getpid() == self._pid:
+                    fcntl.flock(fd, fcntl.LOCK_UN)
             finally:
                 os.close(fd)
 

@@ -562,3 +562,15 @@ def test_the_studies_check_their_out_file_before_any_work(tmp_path, capsys, modu
             main([*argv, "--out", str(out)])
         assert e.value.code == 2 and "argument --out: " in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["taken.json"]
+
+
+def test_a_forked_child_releasing_its_copy_leaves_the_parents_lock(tmp_path):
+    d = tmp_path / "out"
+    with claim_folder(d, "job", {}) as claim:
+        pid = os.fork()
+        if pid == 0:  # the child: what a process pool's worker inherits
+            claim.release()
+            os._exit(0)
+        os.waitpid(pid, 0)
+        assert held_by(d) == os.getpid()
+    assert held_by(d) is None
