@@ -143,7 +143,9 @@ def test_runs_of_earlier_versions_keep_their_identity() -> None:
     old = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)
            if f.name not in ("timesteps", "family", "curriculum")}
     old["hyperparameters"] = {k: v for k, v in hp.to_dict().items() if k not in LATER_FIELDS}
-    old["observation_fields"] = list(old["observation_fields"])
+    # earlier versions named the agent's own previous action "prev_action" too (issue 29, item 11)
+    old["observation_fields"] = ["prev_action" if f == "prev_agent_action" else f
+                                 for f in old["observation_fields"]]
     old["observation_shape"] = list(old["observation_shape"])
     text = json.dumps(old, sort_keys=True, allow_nan=False)
     assert cfg.identity() == hashlib.sha256(text.encode()).hexdigest()
