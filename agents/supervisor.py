@@ -60,7 +60,10 @@ class SupervisorConfig:
     margin_m: how far [m] inside the bounds the prediction must stay (the tightening that absorbs
     model error and noise over the horizon); reach_m, reach_s: the gate, which predicts only while
     the measured output is within reach_m + |v| reach_s of a bound; bisection_steps: halvings of
-    the blend factor between the agent's action and the fallback.
+    the blend factor between the agent's action and the fallback; stopping_error: the tightening
+    grows by this fraction of the nominal stopping distance v^2 / (2 A (Ps - Pr) / m) at the measured
+    speed, the part of the model error that grows with the speed (a plant that brakes weaker than
+    the nominal one overshoots the prediction by about that fraction of it).
     """
 
     horizon_s: float = 0.1
@@ -68,6 +71,7 @@ class SupervisorConfig:
     reach_m: float = 0.05
     reach_s: float = 0.1
     bisection_steps: int = 6
+    stopping_error: float = 0.5
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -76,6 +80,7 @@ class SupervisorConfig:
         check_range("reach_m", self.reach_m, 0.0, 10.0)
         check_range("reach_s", self.reach_s, 0.0, 10.0)
         check_int("bisection_steps", self.bisection_steps, 1, 40)
+        check_range("stopping_error", self.stopping_error, 0.0, 10.0)
 
 
 def supervisor_config(supervisor: bool | SupervisorConfig | None) -> SupervisorConfig | None:
@@ -139,7 +144,7 @@ def _predicted_margin(code_first, a_first, b_first, code, a_fb, hold, horizon, k
 
 
 @njit
-def _supervise(code, a, authority, loop, hold, horizon, k0, u_last, gate, tighten, n_bisect, ctx, out):
+def _supervise(code, a, authority, loop, hold, horizon, k0, u_last, gate, margin, n_bisect, ctx, out):
     """The blend b in [0, 1] toward the fallback for the agent's action a (0: a passes), with
     out[0] = the smallest predicted margin of what is applied (inf: the gate did not predict),
     out[1] = the number of predictions, out[2] = the brake (0, or +-1: the valve at -+u_max for the
@@ -154,7 +159,9 @@ def _supervise(code, a, authority, loop, hold, horizon, k0, u_last, gate, tighte
     if not measurement_finite(meas0) or not math.isfinite(a):
         return 1.0
     reach_m, reach_s = gate
+    margin_m, stopping_error, a_max = margin
     y, v = meas0[M_Y], meas0[M_V]
+    tighten = margin_m + stopping_error * v * v / (2.0 * a_max)
     if min(y + meas0[M_F1], meas0[M_F2] - y) > tighten + reach_m + abs(v) * reach_s:
         return 0.0
     blend = code == CHANNEL_BLEND
@@ -232,6 +239,7 @@ class Supervisor:
                             core.ref, core.bounds, core.n_sub, core.h, core.error_scale)
         self._horizon = int(round(cfg.horizon_s / sc.control_period))
         self._gate = (cfg.reach_m, cfg.reach_s)
+        self._margin = (cfg.margin_m, cfg.stopping_error, sc.plant.max_acceleration)
         if self.code == CHANNEL_BLEND:
             self.fallback = make_controller(FALLBACK_CONTROLLER, sc)
             self.fallback.reset()
@@ -259,7 +267,7 @@ class Supervisor:
                ctrl.nominal, ctrl.held, env._block_settings, env._d, self._cstate, self._held, self._dstate,
                self._normals, self._scratch, self._trace)
         b = _supervise(self.code, a, authority, loop, env.hold, self._horizon, base.step_index, u_last,
-                       self._gate, self.config.margin_m, self.config.bisection_steps, ctx, self._out)
+                       self._gate, self._margin, self.config.bisection_steps, ctx, self._out)
         return float(b), float(self._out[2]), float(self._out[0]), int(self._out[1])
 
 
@@ -334,11 +342,12 @@ class SupervisedEnv(gym.Wrapper):
 
     def episode_stats(self) -> dict[str, float]:
         """The episode so far: ``intervention_rate``, ``brake_rate``, ``mean_correction``,
-        ``step_cost_us``."""
+        ``step_cost_us`` (:data:`STAT_KEYS`) and ``agent_steps``."""
         s = self._stats
         n = max(s[0], 1.0)
         return {"intervention_rate": float(s[1] / n), "brake_rate": float(s[2] / n),
-                "mean_correction": float(s[3] / n), "step_cost_us": float(s[4] / n / 1e3)}
+                "mean_correction": float(s[3] / n), "step_cost_us": float(s[4] / n / 1e3),
+                "agent_steps": int(s[0])}
 
     # the ResidualEnv's attributes that the evaluation loops read
     @property
