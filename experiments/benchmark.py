@@ -300,11 +300,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def _stored_identity(out: Path) -> dict[str, Any]:
-    """The identity of the benchmark in ``out``, from its stored specification (--replot)."""
+    """The identity of the benchmark in ``out``, from its stored specification (--replot); a folder of
+    an older version without one is judged by its files alone."""
+    if not (out / "summary.json").is_file():
+        raise FileNotFoundError(f"--replot: {out / 'summary.json'} is missing; run the benchmark into {out} "
+                                "first")
     try:
         return {"spec": digest_of(json.loads((out / SPEC_FILE).read_text()))}
     except FileNotFoundError:
-        raise FileNotFoundError(f"--replot: {out / SPEC_FILE} is missing: {out} holds no benchmark") from None
+        return {"spec": None}
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"--replot: {out / SPEC_FILE} is not valid JSON ({e})") from None
 

@@ -478,7 +478,7 @@ def test_benchmark_replot_of_a_missing_folder_creates_nothing(tmp_path, capsys):
 
     with pytest.raises(SystemExit) as e:
         bm.main(["--out", str(tmp_path / "new" / "b"), "--replot"])
-    assert e.value.code == 2 and "holds no benchmark" in capsys.readouterr().err
+    assert e.value.code == 2 and "summary.json is missing" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
 
 
