@@ -49,7 +49,7 @@ from hydro_env.validation import check_fields, check_range
 FALLBACK_CONTROLLER = "C1-AW"  # pure SAC's fallback (the residual channels fall back on their own base)
 CHANNEL_BLEND = 3  # agents.residual._residual_block's channel: pure SAC blended with the fallback's command
 # per-episode statistics of :meth:`SupervisedEnv.episode_stats`, and what a supervised suite row carries
-STAT_KEYS = ("intervention_rate", "brake_rate", "mean_correction", "step_cost_us")
+STAT_KEYS = ("intervention_rate", "brake_rate", "mean_correction", "step_cost_us", "step_cost_median_us")
 
 
 @dataclass(frozen=True)
@@ -256,14 +256,24 @@ class Supervisor:
         predicted margin [m] of what is applied (inf: not predicted), the number of predictions) for
         the agent's action a (in [-1, 1]) at the env's present state, u_last the last applied u [V]."""
         env = self.env
+        base = env.base_env
+        meas = base.sim.meas
+        y, v = float(meas[M_Y]), float(meas[M_V])
+        # the gate of _supervise, in Python: far from the bounds (nearly every step) the compiled call
+        # and its arguments' dispatch are skipped; a non-finite entry fails every comparison
+        margin_m, stopping_error, a_max = self._margin
+        reach_m, reach_s = self._gate
+        gate = margin_m + stopping_error * v * v / (2.0 * a_max) + reach_m + abs(v) * reach_s
+        if min(y + float(meas[M_F1]), float(meas[M_F2]) - y) > gate and math.isfinite(a) and \
+                measurement_finite(meas):
+            return 0.0, 0.0, math.inf, 0
         ctrl = self.controller
         authority, loop = 1.0, 0.0
         if env.integral_prior_gain > 0.0:  # as ResidualEnv.step computes the loop's part
             authority = env.residual_authority
             m = float(np.float32(env._error_mean))
             loop = float(np.float32(integral_action(env.integral_prior_gain, m)))
-        base = env.base_env
-        ctx = (self._model_args, base.core.episode_args, self._pred, base.sim.meas, ctrl.params, ctrl.state,
+        ctx = (self._model_args, base.core.episode_args, self._pred, meas, ctrl.params, ctrl.state,
                ctrl.nominal, ctrl.held, env._block_settings, env._d, self._cstate, self._held, self._dstate,
                self._normals, self._scratch, self._trace)
         b = _supervise(self.code, a, authority, loop, env.hold, self._horizon, base.step_index, u_last,
@@ -286,6 +296,7 @@ class SupervisedEnv(gym.Wrapper):
         self.supervisor = Supervisor(env, config)
         self._u_last = 0.0
         self._stats = np.zeros(5)  # steps, interventions, brakes, correction sum, cost sum [ns]
+        self._costs: list[int] = []  # each decision's cost [ns]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -293,6 +304,7 @@ class SupervisedEnv(gym.Wrapper):
         self._set_fallback(0.0, 0.0)
         self._u_last = 0.0
         self._stats[:] = 0.0
+        self._costs = []
         return obs, info
 
     def _set_fallback(self, b: float, brake: float) -> None:
@@ -335,18 +347,22 @@ class SupervisedEnv(gym.Wrapper):
         s[2] += brake != 0.0
         s[3] += correction
         s[4] += cost
+        self._costs.append(cost)
         info["supervisor_intervened"] = bool(b > 0.0 or brake != 0.0)
         info["supervisor_brake"] = brake
         info["supervisor_correction"] = float(correction)
         return obs, reward, terminated, truncated, info
 
     def episode_stats(self) -> dict[str, float]:
-        """The episode so far: ``intervention_rate``, ``brake_rate``, ``mean_correction``,
-        ``step_cost_us`` (:data:`STAT_KEYS`) and ``agent_steps``."""
+        """The episode so far (:data:`STAT_KEYS`): ``intervention_rate``, ``brake_rate``,
+        ``mean_correction``, the decision's mean and median cost ``step_cost_us``,
+        ``step_cost_median_us`` (its wall time, the supervisor's part of the agent step), and
+        ``agent_steps``."""
         s = self._stats
         n = max(s[0], 1.0)
         return {"intervention_rate": float(s[1] / n), "brake_rate": float(s[2] / n),
                 "mean_correction": float(s[3] / n), "step_cost_us": float(s[4] / n / 1e3),
+                "step_cost_median_us": float(np.median(self._costs) / 1e3) if self._costs else 0.0,
                 "agent_steps": int(s[0])}
 
     # the ResidualEnv's attributes that the evaluation loops read

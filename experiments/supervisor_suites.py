@@ -174,8 +174,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                   "Learned groups: over their seeds, median Az the mean of the seeds' medians, violations "
                   "summed, intervention rate and cost the mean.", "",
                   "| row | seeds | median Az (m) | violations | where C1-AW holds | failure rate | "
-                  "intervention rate | brake rate | mean correction | decision cost (us) | agent step (us) | "
-                  "median Az change |", "|---" * 12 + "|"]
+                  "intervention rate | brake rate | mean correction | decision cost (us), mean / median | "
+                  "agent step (us) | median Az change |", "|---" * 12 + "|"]
         for g, labels in _group_rows(agg).items():
             rows_ = [agg[label] for label in labels]
 
@@ -187,7 +187,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                          f"{sum(r['violations'] for r in rows_)} | "
                          f"{sum(r.get('violations_where_base_holds', 0) for r in rows_)} | "
                          f"{mean('failure_rate')} | {mean('intervention_rate')} | {mean('brake_rate')} | "
-                         f"{mean('mean_correction')} | {mean('step_cost_us')} | {mean('agent_step_us')} | "
+                         f"{mean('mean_correction')} | "
+                         f"{mean('step_cost_us')} / {mean('step_cost_median_us')} | "
+                         f"{mean('agent_step_us')} | "
                          f"{mean('median_Az_change')} |")
         beyond = [(label, a["conditions_violated_where_base_holds"]) for label, a in agg.items()
                   if label.endswith(SUPERVISED) and a.get("conditions_violated_where_base_holds")]

@@ -65,7 +65,8 @@ def test_unsafe_action_is_replaced_and_the_bounds_hold() -> None:
     env = SupervisedEnv(adversary_env("none", sc))
     (m1,) = evaluate_policy(env, make_adversary("toward-bound", env), [seed])
     assert not m1["violated"] and not m1["ended_early"]
-    assert {"intervention_rate", "brake_rate", "mean_correction", "step_cost_us"} == set(STAT_KEYS)
+    assert set(STAT_KEYS) == {"intervention_rate", "brake_rate", "mean_correction", "step_cost_us",
+                              "step_cost_median_us"}
     assert m1["intervention_rate"] > 0.1 and m1["mean_correction"] > 0.0
     assert math.isfinite(m1["step_cost_us"])
 
