@@ -145,7 +145,6 @@ class _Plan:
     """What a claim does once it holds the lock: which entries it deletes first."""
 
     delete: tuple[str, ...]
-    existed: bool
 
 
 def check_folder(folder: str | os.PathLike, owner: Owner, *, overwrite: bool = False, resume: bool = False,
@@ -162,7 +161,7 @@ def check_folder(folder: str | os.PathLike, owner: Owner, *, overwrite: bool = F
     if not path.exists():
         if resume:
             raise OutputFolderError(f"{path} does not exist: there is no {owner.job} output to resume")
-        return _Plan((), False)
+        return _Plan(())
     pid = held_by(path) if probe_lock else None
     if pid is not None:
         raise FolderLockedError(f"{path} is in use by process {pid} (it holds {path / LOCK_FILE}); wait "
@@ -177,8 +176,8 @@ def check_folder(folder: str | os.PathLike, owner: Owner, *, overwrite: bool = F
             raise OutputFolderError(f"{path} holds {what} ({holder.job}; " + "; ".join(diffs)
                                     + "): choose another folder, or --overwrite to delete it")
         if overwrite:
-            return _Plan(tuple(entries), True)
-        return _Plan((), True)
+            return _Plan(tuple(entries))
+        return _Plan(())
     temporary = {f.name for f in iter_temporaries(path)}  # an interrupted write's: removable under the lock
     own = [e for e in entries if any(fnmatch.fnmatchcase(e, pattern) for pattern in legacy)]
     foreign = [e for e in entries if e not in own and e not in temporary]
@@ -187,14 +186,14 @@ def check_folder(folder: str | os.PathLike, owner: Owner, *, overwrite: bool = F
                                 f"{OWNER_FILE}: choose an empty or new folder (they are not deleted, not "
                                 "even with --overwrite)")
     if overwrite:
-        return _Plan(tuple(own) + tuple(sorted(temporary)), True)
+        return _Plan(tuple(own) + tuple(sorted(temporary)))
     if own and not adopt_legacy:
         raise OutputFolderError(f"{path} holds an earlier {owner.job} output ({_names(own)}) without an "
                                 f"{OWNER_FILE} naming its configuration: --overwrite to delete it, or "
                                 "choose another folder")
     if resume and not own:
         raise OutputFolderError(f"{path} holds no {owner.job} output to resume")
-    return _Plan((), True)
+    return _Plan(())
 
 
 def check_job(folder: str | os.PathLike, job: str, *, overwrite: bool = False, legacy: Collection[str] = (),
