@@ -86,7 +86,8 @@ class MPCParams:
     the bounds [m]; u_limit: input bound [V] (the scenario's u_max by default); solver: the QP solver
     (``dual-cd``); max_sweeps, tol: the solver's budget per period and its stopping tolerance
     (change of a constraint value over its scale); sigma_*: the estimator's measurement noise;
-    w_*: its process noise per period (state: y, v, P; disturbances: force, flow);
+    w_*: its process noise per period (state: y, v, P, the valve command [V]; disturbances: force,
+    flow);
     valve_bandwidth_hz: the first-order valve lag of the nominal model [Hz] (0: an ideal valve; the
     oracle ignores it and is told the condition's).
     """
@@ -98,7 +99,7 @@ class MPCParams:
     q_v: float = 0.3
     terminal: float = 1.0
     r_u: float = 0.0
-    r_du: float = 1e-4
+    r_du: float = 1e-3
     y_scale: float = 1e-4
     v_scale: float = 1e-3
     penalty: float = 1e10
@@ -115,6 +116,7 @@ class MPCParams:
     w_p: float = 1e2
     w_force: float = 1.0
     w_flow: float = 1e-8
+    w_valve: float = 1e-3
     valve_bandwidth_hz: float = 60.0
 
     def __post_init__(self) -> None:
@@ -122,7 +124,8 @@ class MPCParams:
         check_range("horizon", self.horizon, 1, 200)
         check_range("interval", self.interval, 1e-4, 0.1)
         check_range("substep", self.substep, 1e-5, 0.1)
-        for name in ("q_y", "q_v", "terminal", "r_u", "r_du", "w_y", "w_v", "w_p", "w_force", "w_flow"):
+        for name in ("q_y", "q_v", "terminal", "r_u", "r_du", "w_y", "w_v", "w_p", "w_force", "w_flow",
+                     "w_valve"):
             object.__setattr__(self, name, check_range(name, getattr(self, name), 0.0, 1e12))
         if self.q_y + self.q_v + self.r_u + self.r_du == 0.0:
             raise ValueError("q_y = q_v = r_u = r_du = 0.0: at least one weight must be > 0")
@@ -473,7 +476,8 @@ class MPCController:
         self.dt = float(dt)
         self.params = np.append(cfg.to_array(), self.dt)
         self.sig = np.array([cfg.sigma_y, cfg.sigma_v, cfg.sigma_p])
-        self.wq = np.array([cfg.w_y, cfg.w_v, cfg.w_p, cfg.w_p, 1e-3, cfg.w_force, cfg.w_flow, cfg.w_flow])
+        self.wq = np.array([cfg.w_y, cfg.w_v, cfg.w_p, cfg.w_p, cfg.w_valve, cfg.w_force, cfg.w_flow,
+                            cfg.w_flow])
         self.fallback = fallback
         self.state = np.zeros(N_MPC_STATE)
         self.cov = np.zeros((NZ, NZ))

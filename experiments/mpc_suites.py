@@ -13,6 +13,12 @@ mismatch_valve with evaluation seeds 10000-10004.
 Writes ``OUT/summary.json`` (per condition and controller, the aggregates, the solve-time figures per
 suite, the wall time) and ``OUT/summary.md``; per-episode results are kept in ``--cache`` (default
 ``/tmp/hydroservo-mpc-suites``) so that an interrupted run resumes.
+
+    python -m experiments.mpc_suites --sensitivity --out results/mpc
+
+instead runs the MPC's design battery (:data:`SENSITIVITY_CASES`, 3 s each, seed 1, Az over 1.5-3 s)
+for the default settings and the variants of :data:`SENSITIVITY_VARIANTS` (the valve model's
+bandwidth, the velocity weight) and writes ``OUT/sensitivity.json`` and ``OUT/sensitivity.md``.
 """
 
 from __future__ import annotations
@@ -38,6 +44,16 @@ from hydro_env.suites import SUITES, load, load_data
 CONTROLLERS = ("MPC", "MPC-oracle", "C1-AW")
 FIXED = ("example3", "mismatch", "mismatch_valve")
 FIXED_SEEDS = tuple(range(10000, 10005))
+# the design battery: an ideal valve to the OOD families' slowest (20 Hz), and the worst OOD plant
+SENSITIVITY_CASES: tuple[tuple[str, dict[str, float]], ...] = (
+    ("example3", {}), ("example3", {"valve_bandwidth_hz": 100.0}), ("example3", {"valve_bandwidth_hz": 40.0}),
+    ("example3", {"valve_bandwidth_hz": 20.0}), ("mismatch", {}), ("mismatch_valve", {}),
+    ("mismatch", {"valve_bandwidth_hz": 30.0, "mismatch_flow_gain": 0.6, "coulomb_force": 150.0,
+                  "stribeck_force": 200.0}))
+SENSITIVITY_VARIANTS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("MPC", {}), ("MPC", {"valve_bandwidth_hz": 0.0}), ("MPC", {"valve_bandwidth_hz": 40.0}),
+    ("MPC", {"valve_bandwidth_hz": 80.0}), ("MPC", {"q_v": 0.0}), ("MPC", {"q_v": 0.1}),
+    ("MPC", {"valve_bandwidth_hz": 0.0, "q_v": 0.0}), ("MPC-oracle", {}))
 
 
 def episode_job(job: dict[str, Any]) -> dict[str, Any]:
@@ -46,13 +62,43 @@ def episode_job(job: dict[str, Any]) -> dict[str, Any]:
         sc = load(job["suite"])[job["index"]]
     else:
         sc = make_scenario(job["scenario"])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     tr = rollout(make_controller(job["controller"], sc), sc, seed=job["seed"])
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     n = tr.n_steps
     t, e, u = tr.log[1:n + 1, L_T], tr.log[1:n + 1, L_E], tr.log[:n, L_U]
     res = suite_result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
-    return {**res, "status": tr.status, "episode_wall_s": wall, **(tr.stats or {})}
+    return {**res, "status": tr.status, "episode_wall_s": wall, "episode_cpu_s": cpu, **(tr.stats or {})}
+
+
+def sensitivity_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One battery case: job = {"controller", "settings", "scenario", "overrides"}."""
+    sc = make_scenario(job["scenario"], duration=3.0, **job["overrides"])
+    tr = rollout(make_controller(job["controller"], sc, **job["settings"]), sc, seed=1)
+    e = tr[L_E][int(round(1.5 / sc.control_period)):]
+    return {"Az": float(np.mean(np.abs(e))), "status": tr.status,
+            "mean_abs_u": float(np.mean(np.abs(tr[L_U]))), **(tr.stats or {})}
+
+
+def sensitivity(out: Path, backend: Backend) -> None:
+    jobs = [{"controller": c, "settings": kw, "scenario": name, "overrides": ov}
+            for c, kw in SENSITIVITY_VARIANTS for name, ov in SENSITIVITY_CASES]
+    t0 = time.perf_counter()
+    results = run_jobs(sensitivity_job, jobs, backend)
+    wall = time.perf_counter() - t0
+    rows = [{**j, **r} for j, r in zip(jobs, results)]
+    atomic_write_json(out / "sensitivity.json", {"wall_s": wall, "rows": rows})
+    heads = [f"{n} {ov}" if ov else n for n, ov in SENSITIVITY_CASES]
+    lines = ["# The MPC's design battery", "",
+             "`python -m experiments.mpc_suites --sensitivity --out results/mpc`: 3 s episodes, seed 1, "
+             f"Az [m] over 1.5-3 s (mean |u| [V] after the slash); {wall:.0f} s.", "",
+             "| controller, settings | " + " | ".join(heads) + " |", "|---" * (len(heads) + 1) + "|"]
+    for c, kw in SENSITIVITY_VARIANTS:
+        cells = [f"{r['Az']:.2e} / {r['mean_abs_u']:.1f}" + (" (V)" if r["status"] == 2 else "")
+                 for r in rows if r["controller"] == c and r["settings"] == kw]
+        lines.append(f"| {c} {kw or '(defaults)'} | " + " | ".join(cells) + " |")
+    atomic_write_text(out / "sensitivity.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def _jobs(suites: list[str], controllers: list[str], fixed: bool, limit: int | None) -> list[dict[str, Any]]:
@@ -89,6 +135,8 @@ def cost_summary(results: list[dict[str, Any]]) -> dict[str, float]:
     out["sweeps_mean"] = float(np.mean([r["sweeps_mean"] for r in results]))
     out["sweeps_max"] = float(max(r["sweeps_max"] for r in results))
     out["episode_wall_s_sum"] = float(sum(r["episode_wall_s"] for r in results))
+    if all("episode_cpu_s" in r for r in results):  # the worker's CPU time (one episode at a time)
+        out["episode_cpu_s_sum"] = float(sum(r["episode_cpu_s"] for r in results))
     return out
 
 
@@ -144,8 +192,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fixed", action="store_true", help="also the fixed trajectories, seeds 10000-10004")
     ap.add_argument("--limit", type=int, default=None, help="the first N conditions of each suite")
     ap.add_argument("--cache", default="/tmp/hydroservo-mpc-suites")
+    ap.add_argument("--sensitivity", action="store_true", help="the design battery instead of the suites")
     add_backend_arguments(ap)
     a = ap.parse_args(argv)
+    if a.sensitivity:
+        sensitivity(Path(a.out), backend_from_args(a))
+        return 0
     suites = a.suite or list(SUITES)
     controllers = a.controller or list(CONTROLLERS)
     for c in controllers:

@@ -65,7 +65,7 @@ def test_a_dropout_uses_the_last_finite_value_and_before_any_gives_0_v(meas0):
 
 def test_nominal_noise_free_tracking_reaches_the_noise_floor():
     """Example 3's sine on the paper's plant, no noise, no disturbance: measured max |e| over
-    0.5-1.5 s 7.3e-8 m (the MPC's 60 Hz valve model on an ideal valve; 4.5e-8 m with an ideal valve
+    0.5-1.5 s 7.6e-8 m (the MPC's 60 Hz valve model on an ideal valve; 4.7e-8 m with an ideal valve
     model, C1-AW 7.6e-5 m); bound 5e-7 m, a fortieth of Example 3's position noise (2e-5 m)."""
     sc = make_scenario("example3", duration=1.5, **QUIET, **NO_DIST)
     tr = rollout(make_controller("MPC", sc), sc, seed=0)
