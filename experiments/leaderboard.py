@@ -342,7 +342,11 @@ def readme_table(board: dict[str, Any]) -> str:
         sep += "---|---|---|---|---|"
     head += " µs per action (p99) |"
     sep += "---|"
-    lines = [head, sep]
+    caption = ("Generated from `results/leaderboard/leaderboard.json` by `python -m experiments.leaderboard "
+               "--markdown-table` (`results/leaderboard/leaderboard.md` has every column). Az [m], lower is "
+               "better; 95 % stratified bootstrap intervals; rows that share a rank have overlapping IQM "
+               "intervals (no ordering claimed); learned rows pool their training seeds x conditions.")
+    lines = [caption, "", head, sep]
     for r in board["rows"]:
         cells = f"| {r['name']} | {_kind(r)} |"
         cost = None
@@ -440,6 +444,7 @@ def plot_profiles(board: dict[str, Any], path: Path) -> str:
         ax.set_xscale("log")
         ax.set_xlabel("Az over the steady window (m)")
         ax.set_ylabel("fraction of episodes with Az <= x")
+        ax.set_ylim(0.0, 1.02)
         ax.set_title(f"{s}: performance profiles", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
@@ -525,6 +530,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise PolicyError(f"--add {r['name']}=...: the name is taken by a standard row or another "
                                   "--add")
             names.append(r["name"])
+        for r in added:  # one condition each before any work: a bad policy fails here, nothing written
+            evaluate(r["spec"], SUITES[0], name=r["name"], limit=1, time_actions=False)
         keep: list[dict[str, Any]] = []
         src = a.from_file if a.from_file is not None else (COMMITTED if added and a.only is None else None)
         if added and a.only is None:
@@ -537,8 +544,6 @@ def main(argv: list[str] | None = None) -> int:
                                   "--only)")
             scored = {r["name"] for r in [*rows, *added]}
             keep = [r for r in json.loads(src.read_text())["rows"] if r["name"] not in scored]
-        for r in added:  # one condition each before any work: a bad policy fails here, nothing written
-            evaluate(r["spec"], SUITES[0], name=r["name"], limit=1, time_actions=False)
     except (OutPathError, PolicyError, ValueError, OSError) as e:
         return fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
     todo = [*rows, *added]

@@ -1,0 +1,133 @@
+"""experiments.leaderboard: the committed table regenerates (from its scores bit for bit, and a subset
+from the command), users' rows enter through --add, bad input is one line with nothing written, and
+the README's block is the committed table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import experiments.leaderboard as lb
+from agents.controller import REGISTRY
+from agents.evaluation import scripted_result
+from hydro_env.suites import load, load_data
+
+ROOT = Path(__file__).resolve().parent.parent
+COMMITTED = ROOT / "results" / "leaderboard" / "leaderboard.json"
+README = ROOT / "README.md"
+START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
+
+
+def wrong_shape(obs: np.ndarray) -> np.ndarray:
+    return np.zeros(3)
+
+
+@pytest.fixture(scope="module")
+def committed() -> dict:
+    return json.loads(COMMITTED.read_text())
+
+
+def _row(board: dict, name: str) -> dict:
+    return next(r for r in board["rows"] if r["name"] == name)
+
+
+def test_the_committed_board_regenerates_from_its_scores_bit_for_bit(committed):
+    rebuilt = lb.build_board(committed["rows"], committed["statistics"])
+    want = {k: v for k, v in committed.items() if k != "meta"}
+    assert json.loads(json.dumps(rebuilt)) == want
+
+
+def test_overlapping_intervals_share_a_rank_in_the_committed_board(committed):
+    for suite in committed["suites"]:
+        rows = [r["stats"][suite] for r in committed["rows"] if suite in r["stats"]]
+        assert len({s["rank"] for s in rows}) >= 2  # some ordering is shown
+        for a in rows:
+            for b in rows:
+                (alo, ahi), (blo, bhi) = a["iqm_Az"]["ci"], b["iqm_Az"]["ci"]
+                if alo <= bhi and blo <= ahi:
+                    assert a["rank"] == b["rank"]
+                elif a["rank"] < b["rank"]:
+                    assert ahi < blo
+
+
+def test_the_committed_board_has_every_standard_row(committed):
+    names = [r["name"] for r in committed["rows"]]
+    skipped = committed["meta"]["command"]
+    for n in [*(c for c in REGISTRY if c != "zero"), lb.LOOP_NAME, "SAC-residual-ref-on-loop", "SAC"]:
+        assert n in names or n in skipped, n
+    ref = _row(committed, "C1-AW")["stats"]["envelope-v0"]
+    assert ref["win_rate_vs_reference"] == 0.0 and ref["p_improvement_vs_reference"]["value"] == 0.5
+    assert _row(committed, "SAC")["training"]["seeds"] == 5
+
+
+def test_readme_block_is_the_committed_table(committed):
+    text = README.read_text()
+    if START not in text:
+        pytest.skip("the README has no leaderboard markers yet")
+    block = text.split(START, 1)[1].split(END, 1)[0]
+    assert block.strip() == lb.readme_table(committed).strip()
+
+
+def test_markdown_table_alone_prints_the_committed_block(committed, capsys):
+    assert lb.main(["--markdown-table"]) == 0
+    assert capsys.readouterr().out == lb.readme_table(committed)
+
+
+def test_only_scripted_selects_the_rows_without_training():
+    rows = lb.select_rows(lb.standard_rows(), "scripted", None)
+    assert [r["name"] for r in rows] == [*(c for c in REGISTRY if c != "zero"), lb.LOOP_NAME]
+    assert [r["name"] for r in lb.select_rows(lb.standard_rows(), "C1-AW,PID", "PID")] == ["C1-AW"]
+
+
+@pytest.mark.costly(30)
+def test_a_subset_regenerates_and_users_rows_enter(committed, tmp_path, capsys):
+    from stable_baselines3 import SAC
+
+    model = SAC("MlpPolicy", gym.make("HydroServo-v0"), buffer_size=10, learning_starts=1, seed=0,
+                device="cpu", policy_kwargs={"net_arch": [8, 8]})
+    model.save(tmp_path / "tiny.zip")
+    run = "results/generalization/runs/SAC/seed0"
+    out = tmp_path / "board"
+    n = 1
+    assert lb.main(["--only", "C1-AW,PID", "--limit", str(n), "--out", str(out), "--no-figures",
+                    "--add", "mine=tests.test_evaluate_api:zero_act", "--add", f"zip={tmp_path / 'tiny.zip'}",
+                    "--add", f"run={ROOT / run}", "--markdown-table"]) == 0
+    board = json.loads((out / "leaderboard.json").read_text())
+    assert sorted(r["name"] for r in board["rows"]) == ["C1-AW", "PID", "mine", "run", "zip"]
+    for suite in lb.SUITES:
+        for name in ("C1-AW", "PID"):  # bit for bit the committed per-condition figures
+            got, want = _row(board, name)["scores"][suite], _row(committed, name)["scores"][suite]
+            for k in ("Az", "failed", "violated"):
+                assert got[k] == [w[:n] for w in want[k]], (suite, name, k)
+        # the run folder is the committed SAC group's seed 0
+        got, want = _row(board, "run")["scores"][suite], _row(committed, "SAC")["scores"][suite]
+        assert got["Az"][0] == want["Az"][0][:n]
+        scs, conds = load(suite)[:n], load_data(suite)["conditions"][:n]
+        zero = [scripted_result("zero", sc, c["seed"])["Az"] for sc, c in zip(scs, conds)]
+        assert _row(board, "mine")["scores"][suite]["Az"] == [zero]
+        assert np.all(np.isfinite(_row(board, "zip")["scores"][suite]["Az"]))
+        assert _row(board, "mine")["scores"][suite]["action_cost"]["n"] == n * 10_000
+    md = (out / "leaderboard.md").read_text()
+    assert "| mine | added (callable)" not in md and "| mine | added (import)" in md
+    assert capsys.readouterr().out == lb.readme_table(board)
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--add", "nameless"], "expected NAME=SPEC"),
+    (["--add", "x=no/such/model.zip"], "does not exist"),
+    (["--add", "x=C9"], "'C9' is none of"),
+    (["--add", "C1=PID"], "the name is taken"),
+    (["--add", "x=tests.test_leaderboard:wrong_shape"], "has shape (3,)"),
+    (["--only", "NOPE"], "unknown row(s) ['NOPE']"),
+    (["--limit", "0"], "--limit 0"),
+])
+def test_bad_input_is_one_line_exit_2_nothing_written(argv, what, tmp_path, capsys):
+    out = tmp_path / "board"
+    assert lb.main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert what in err and err.count("\n") == 1 and err.startswith("leaderboard: error: ")
+    assert not out.exists()
