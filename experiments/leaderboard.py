@@ -543,7 +543,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise PolicyError(f"--from {str(src)!r} does not exist (build the board first, or give "
                                   "--only)")
             scored = {r["name"] for r in [*rows, *added]}
-            keep = [r for r in json.loads(src.read_text())["rows"] if r["name"] not in scored]
+            kept_board = json.loads(src.read_text())
+            keep = [r for r in kept_board["rows"] if r["name"] not in scored]
+            for suite, ids in kept_board["conditions"].items():
+                want = [c["id"] for c in suite_conditions(suite, a.limit)[1]]
+                if keep and ids != want:
+                    raise PolicyError(f"--from {str(src)!r} holds {len(ids)} conditions of {suite}, this run "
+                                      f"scores {len(want)} (--limit {a.limit}): the rows would not compare")
     except (OutPathError, PolicyError, ValueError, OSError) as e:
         return fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
     todo = [*rows, *added]

@@ -124,6 +124,7 @@ def test_a_subset_regenerates_and_users_rows_enter(committed, tmp_path, capsys):
     (["--add", "x=tests.test_leaderboard:wrong_shape"], "has shape (3,)"),
     (["--only", "NOPE"], "unknown row(s) ['NOPE']"),
     (["--limit", "0"], "--limit 0"),
+    (["--add", "x=C1", "--limit", "2"], "holds 64 conditions of envelope-v0, this run scores 2"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_written(argv, what, tmp_path, capsys):
     out = tmp_path / "board"
