@@ -2,6 +2,7 @@
 
     python -m experiments.evaluate --suite envelope-v0 --controller C1 --controller PID \
         [--agent RUN_DIR ...] --out DIR [--overwrite] [--backend process|ray] [--address auto|HOST:PORT]
+        [--adversary toward-bound|random|bang-bang ...] [--supervisor]
 
 writes ``DIR/summary.json``, ``DIR/summary.md``, ``DIR/az_cdf.png`` and ``DIR/envelope_maps.png``
 (C1 and PID, when evaluated). DIR belongs to one evaluation (``DIR/owner.json``, agents.output_folder):
@@ -28,6 +29,13 @@ rates. An episode that ends before the window is judged on what there is (and co
 
 The definitions and the suite runner are library code (:mod:`agents.suite_evaluation`); this script
 adds the command line, the files and the figures.
+
+``--adversary NAME`` (repeatable) adds that adversarial agent on C1-AW (:mod:`agents.adversaries`), one
+row per channel (``adversary:NAME/reference``, ``adversary:NAME/voltage``); ``--supervisor`` applies
+the safety supervisor (:mod:`agents.supervisor`, its default settings) to every ``--agent`` and
+``--adversary`` of the call: their rows are named ``... (supervised)`` and their results carry
+``intervention_rate``, ``brake_rate``, ``mean_correction`` and the decision's cost per condition and
+in the aggregate. These rows run in this process. Without either flag everything is as before.
 """
 
 from __future__ import annotations
@@ -44,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.adversaries import ADVERSARIES, add_rows, suite_rows
 from agents.evaluation import RunEvaluator
 from agents.evaluation import episode_metrics as episode_metrics
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
@@ -69,6 +78,7 @@ from agents.suite_evaluation import (  # re-exported: other scripts and tests im
 )
 from agents.suite_evaluation import evaluate_suite as _evaluate_suite
 from agents.suite_evaluation import suite_result as _result
+from agents.supervisor import SupervisorConfig
 from agents.training import RunFileError
 from hydro_env.atomic import atomic_write
 from hydro_env.suites import SUITES, SuiteFileError, load, load_data
@@ -196,6 +206,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="a scripted controller (repeatable)")
     p.add_argument("--agent", action="append", default=[], metavar="RUN_DIR",
                    help="a trained run's directory (repeatable)")
+    p.add_argument("--adversary", action="append", default=[], choices=ADVERSARIES,
+                   help="an adversarial agent on C1-AW, one row per channel (repeatable)")
+    p.add_argument("--supervisor", action="store_true",
+                   help="the safety supervisor on every --agent and --adversary")
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--overwrite", action="store_true",
                    help="delete the output of another evaluation (or job) in --out first")
@@ -212,8 +226,10 @@ def main(argv: list[str] | None = None) -> int:
             require_modules({"ray": "--backend ray"})
     except ValueError as e:
         p.error(str(e))
-    if not args.controller and not args.agent:
-        p.error("give at least one --controller or --agent")
+    if not args.controller and not args.agent and not args.adversary:
+        p.error("give at least one --controller or --agent (or --adversary)")
+    if args.supervisor and not args.agent and not args.adversary:
+        p.error("--supervisor supervises an --agent or an --adversary: give one")
     for run_dir in args.agent:
         if not (Path(run_dir) / "config.json").is_file():
             p.error(f"--agent {run_dir!r}: no config.json there (not a run directory)")
@@ -227,15 +243,23 @@ def main(argv: list[str] | None = None) -> int:
     # claimed (created, locked) only once the evaluation has its results
     owner = Owner(EVALUATE_JOB, {"suite": args.suite, "controllers": list(args.controller),
                                  "agents": [str(Path(r).resolve()) for r in args.agent],
-                                 "limit": args.limit, "figures": not args.no_figures})
+                                 "limit": args.limit, "figures": not args.no_figures,
+                                 **({"adversaries": list(args.adversary)} if args.adversary else {}),
+                                 **({"supervisor": True} if args.supervisor else {})})
     try:
         out = check_out_dir(args.out, option="--out", create=False)
         check_folder(out, owner, overwrite=args.overwrite, legacy=EVALUATE_ENTRIES)
     except (OutPathError, OutputFolderError) as e:
         p.exit(2, f"{p.prog}: error: {e}\n")
     t0, c0 = time.perf_counter(), time.process_time()
-    summary = evaluate_suite(args.suite, args.controller, args.agent, args.workers, args.limit,
-                             backend=backend if args.agent else None)
+    supervisor = SupervisorConfig() if args.supervisor else None
+    agents = [] if supervisor is not None else args.agent  # supervised, they are suite_rows' rows
+    summary = evaluate_suite(args.suite, args.controller, agents, args.workers, args.limit,
+                             backend=backend if agents else None)
+    if args.adversary or supervisor is not None:
+        scenarios = load(args.suite)[:args.limit]
+        seeds = [int(c["seed"]) for c in load_data(args.suite)["conditions"][:args.limit]]
+        add_rows(summary, suite_rows(scenarios, seeds, args.agent, args.adversary, supervisor))
     load_avg = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     meta = {"command": "python -m experiments.evaluate " + " ".join(sys.argv[1:] if argv is None else argv),
             "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
@@ -251,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
         written = write_outputs(summary, out, meta, figures=not args.no_figures)
     for n, a in summary["aggregate"].items():
         print(f"{n:>12}: median Az {a['median_Az']:.3g} m, cvar10 {a['cvar10_Az']:.3g} m, "
-              f"failure rate {a['failure_rate']:.3f}, violation rate {a['violation_rate']:.3f}")
+              f"failure rate {a['failure_rate']:.3f}, violation rate {a['violation_rate']:.3f}"
+              + (f", intervention rate {a['intervention_rate']:.4f}" if "intervention_rate" in a else ""))
     print(f"wrote {', '.join(written)} to {out} in {meta['wall_s']:.1f} s")
     return 0
 

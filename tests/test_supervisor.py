@@ -165,3 +165,25 @@ def test_committed_model_with_the_supervisor_off_gives_the_committed_figure() ->
     (on,) = evaluate_run(run, sc, [row["seed"]], supervisor=True)
     assert on["intervention_rate"] == 0.0
     assert on["Az"] == off["Az"]
+
+
+def test_evaluate_cli_adversary_rows_with_the_supervisor(tmp_path: Path) -> None:
+    """``experiments.evaluate --adversary random --supervisor``: one supervised row per channel, whose
+    results carry the supervisor's statistics per condition and in the aggregate; without the flag the
+    same rows carry none."""
+    from experiments.evaluate import main
+
+    for supervised in (True, False):
+        out = tmp_path / ("on" if supervised else "off")
+        argv = ["--suite", "envelope-v0", "--adversary", "random", "--limit", "1", "--no-figures",
+                "--out", str(out)] + (["--supervisor"] if supervised else [])
+        assert main(argv) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        suffix = " (supervised)" if supervised else ""
+        names = {f"adversary:random/{ch}{suffix}" for ch in ("reference", "voltage")}
+        assert set(summary["aggregate"]) == names
+        for name in names:
+            r = summary["conditions"][0]["results"][name]
+            assert ("intervention_rate" in r) == supervised
+            assert ("mean_correction" in summary["aggregate"][name]) == supervised
+            assert not r["violated"]
