@@ -63,7 +63,9 @@ class SupervisorConfig:
     the blend factor between the agent's action and the fallback; stopping_error: the tightening
     grows by this fraction of the nominal stopping distance v^2 / (2 A (Ps - Pr) / m) at the measured
     speed, the part of the model error that grows with the speed (a plant that brakes weaker than
-    the nominal one overshoots the prediction by about that fraction of it).
+    the nominal one overshoots the prediction by about that fraction of it); speed_margin_s: the
+    tightening grows by |v| times this [s] too, the distance a plant whose pressures build slower than
+    the nominal one's covers before its brake acts.
     """
 
     horizon_s: float = 0.1
@@ -72,6 +74,7 @@ class SupervisorConfig:
     reach_s: float = 0.1
     bisection_steps: int = 6
     stopping_error: float = 0.5
+    speed_margin_s: float = 0.02
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -81,6 +84,7 @@ class SupervisorConfig:
         check_range("reach_s", self.reach_s, 0.0, 10.0)
         check_int("bisection_steps", self.bisection_steps, 1, 40)
         check_range("stopping_error", self.stopping_error, 0.0, 10.0)
+        check_range("speed_margin_s", self.speed_margin_s, 0.0, 1.0)
 
 
 def supervisor_config(supervisor: bool | SupervisorConfig | None) -> SupervisorConfig | None:
@@ -158,12 +162,10 @@ def _supervise(code, a, authority, loop, hold, horizon, k0, u_last, gate, margin
     meas0 = ctx[3]
     if not measurement_finite(meas0) or not math.isfinite(a):
         return 1.0
-    reach_m, reach_s = gate
-    margin_m, stopping_error, a_max = margin
-    y, v = meas0[M_Y], meas0[M_V]
-    tighten = margin_m + stopping_error * v * v / (2.0 * a_max)
-    if min(y + meas0[M_F1], meas0[M_F2] - y) > tighten + reach_m + abs(v) * reach_s:
+    if _far(meas0, gate, margin):
         return 0.0
+    v = meas0[M_V]
+    tighten = _tightening(v, margin)
     blend = code == CHANNEL_BLEND
     a_fb = 0.0 if blend else min(max(loop, -1.0), 1.0)
     m = _predicted_margin(code, _candidate(blend, a, authority, loop, 0.0), 0.0, code, a_fb, hold, horizon,
@@ -194,6 +196,29 @@ def _supervise(code, a, authority, loop, hold, horizon, k0, u_last, gate, margin
             out[2], m_hi = brake, m_brake
     out[0], out[1] = m_hi, float(n)
     return hi
+
+
+@njit
+def _tightening(v, margin):
+    """How far [m] inside the bounds a prediction from measured speed v must stay: margin_m +
+    speed_margin_s |v| + stopping_error v^2 / (2 a_max)."""
+    margin_m, speed_margin_s, stopping_error, a_max = margin
+    return margin_m + speed_margin_s * abs(v) + stopping_error * v * v / (2.0 * a_max)
+
+
+@njit
+def _far(meas, gate, margin):
+    """The reach gate: whether the measured output is farther from both bounds than the tightening
+    plus reach_m + |v| reach_s + |a_p| reach_s^2 / 2, a_p = A (P1 - P2) / m the pressure force's
+    acceleration (a command can turn it only as fast as the pressures move). False for a non-finite
+    measurement."""
+    if not measurement_finite(meas):
+        return False
+    reach_m, reach_s, area_over_mass = gate
+    y, v = meas[M_Y], meas[M_V]
+    a_p = area_over_mass * (meas[M_P1] - meas[M_P2])
+    reach = _tightening(v, margin) + reach_m + abs(v) * reach_s + 0.5 * abs(a_p) * reach_s * reach_s
+    return min(y + meas[M_F1], meas[M_F2] - y) > reach
 
 
 @njit
@@ -238,8 +263,8 @@ class Supervisor:
         self._model_args = (np.ascontiguousarray(core.nominal), Disturbance().to_array(), core.noise,
                             core.ref, core.bounds, core.n_sub, core.h, core.error_scale)
         self._horizon = int(round(cfg.horizon_s / sc.control_period))
-        self._gate = (cfg.reach_m, cfg.reach_s)
-        self._margin = (cfg.margin_m, cfg.stopping_error, sc.plant.max_acceleration)
+        self._gate = (cfg.reach_m, cfg.reach_s, sc.plant.area / sc.plant.mass)
+        self._margin = (cfg.margin_m, cfg.speed_margin_s, cfg.stopping_error, sc.plant.max_acceleration)
         if self.code == CHANNEL_BLEND:
             self.fallback = make_controller(FALLBACK_CONTROLLER, sc)
             self.fallback.reset()
@@ -258,14 +283,9 @@ class Supervisor:
         env = self.env
         base = env.base_env
         meas = base.sim.meas
-        y, v = float(meas[M_Y]), float(meas[M_V])
-        # the gate of _supervise, in Python: far from the bounds (nearly every step) the compiled call
-        # and its arguments' dispatch are skipped; a non-finite entry fails every comparison
-        margin_m, stopping_error, a_max = self._margin
-        reach_m, reach_s = self._gate
-        gate = margin_m + stopping_error * v * v / (2.0 * a_max) + reach_m + abs(v) * reach_s
-        if min(y + float(meas[M_F1]), float(meas[M_F2]) - y) > gate and math.isfinite(a) and \
-                measurement_finite(meas):
+        # the gate first, alone: far from the bounds (nearly every step) the prediction's arguments are
+        # not even dispatched
+        if math.isfinite(a) and _far(meas, self._gate, self._margin):
             return 0.0, 0.0, math.inf, 0
         ctrl = self.controller
         authority, loop = 1.0, 0.0
