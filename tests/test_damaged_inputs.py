@@ -287,7 +287,7 @@ def test_summarize_refuses_a_damaged_input_naming_it_and_changes_nothing(benchma
         f.write_text(json.dumps({"name": "C1-AW", "scenario": "example3"}))
     before = _snapshot(benchmark_copy)
     msg = _refused(capsys, lambda: _summarize(benchmark_copy))
-    assert str(f) in msg
+    assert str(f) in msg and "differs from" not in msg  # what is wrong with it, not another design
     assert _snapshot(benchmark_copy) == before
 
 
