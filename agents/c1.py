@@ -204,7 +204,7 @@ def c1_aw_params(u_sat: float = 10.0, **kw: object) -> C1Params:
     """C1-AW: C1 aware of the valve's saturation +-u_sat [V] and of the sampling (beyond the paper).
 
     Each setting is a C1Params field; the values were chosen by the measurements of
-    ``python -m experiments.basin`` (docs/c1-envelope.md gives the basin with each one removed).
+    ``python -m experiments.studies.basin`` (docs/c1-envelope.md gives the basin with each one removed).
     """
     base = C1Params(u_sat=u_sat, freeze_saturated=True, estimate_cap=AW_ESTIMATE_CAP,
                     w_floor=AW_W_FLOOR, l_floor=AW_L_FLOOR, implicit_nu=True, g11=AW_N_GAIN,

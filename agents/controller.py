@@ -131,6 +131,8 @@ REGISTRY: dict[str, ControllerEntry] = {
                                   _mpc_oracle),
 }
 CONTROLLERS = tuple(REGISTRY)
+# the base controllers a residual agent or ILC builds on (both run the C1 kernel, KIND_C1)
+BASES = ("C1", "C1-AW")
 
 
 class ScriptedController:

@@ -31,25 +31,11 @@ from hydro_env.metrics import (
     SATURATION_FRACTION,
     TRACKING_KEYS,
     VIOLATED,
-    control_effort,
-    tracking_indices,
 )
+from hydro_env.metrics import episode_metrics as episode_metrics  # re-exported
 from hydro_env.reference import reference_grid, reference_kind, reference_to_dict
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
-
-
-def episode_metrics(t: np.ndarray, e: np.ndarray, u: np.ndarray, sc: Scenario,
-                    violated: bool) -> dict[str, Any]:
-    t0, t1 = sc.steady_window
-    sel = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
-    if not np.any(sel):  # the episode ended before the window: judge what there is
-        sel = np.ones_like(t, dtype=bool)
-        t0, t1 = float(t[0]), float(t[-1])
-    ind = tracking_indices(t[sel], e[sel], (t0, t1))
-    ind.update(control_effort(u[sel], sc.u_max))
-    ind[VIOLATED] = bool(violated)
-    return ind
 
 
 def evaluate_scripted(name: str, scenario: str | Scenario, seeds: list[int],
@@ -162,8 +148,7 @@ class RunEvaluator:
 
     def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None,
                  supervisor: bool | SupervisorConfig = False) -> None:
-        from agents.selection import run_model_file
-        from agents.training import load_run
+        from agents.training import load_run, run_model_file
 
         self.run_dir = Path(run_dir)
         self.model_file = run_model_file(self.run_dir) if model_file is None else model_file
@@ -316,7 +301,7 @@ class ResidualAgent:
     ``agent`` (``agents.sac.AGENT_KINDS``: its channel) built with ``config`` (its hyperparameters:
     base controller, observation, filter, ...; None: the kind's defaults). Exactly one of
     ``policy`` (``act(obs) -> action``, or an SB3/SBX model) and ``make_policy`` (``env -> act``,
-    e.g. ``agents.integral_loop.IntegralLoop(k).policy``) is given."""
+    e.g. ``agents.integral_action.IntegralLoop(k).policy``) is given."""
 
     policy: Any = None
     make_policy: Callable[[ResidualEnv], Callable[[np.ndarray], np.ndarray]] | None = None

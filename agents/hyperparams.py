@@ -99,7 +99,7 @@ class SACConfig:
     # the reference correction's size in error scales (0.3 mm in example3) and its filter, for every
     # channel (the observation scales d by it): with 1 mm at 5 Hz, random corrections excite C1 into
     # its sampled-data chatter (Az 6.7e-3 m in example3 against 3.8e-5 m at 0.3 mm and 2 Hz, uniform
-    # random actions: python -m experiments.probe_residual)
+    # random actions: python -m experiments.studies.probe_residual)
     reference_amplitude_error_scales: float = 3.0
     reference_filter_hz: float = 2.0
     # the observation layout (hydro_env.observation.OBSERVATION_LAYOUTS): "deployable" drops the time

@@ -30,7 +30,7 @@ period, m_{k+1} = m_k + (T / tau) (f_{k+1} - m_k) from m_0 = 0. It is the error'
 a deployed controller has too: with it a memoryless policy can act like an integral loop around
 the base controller and learn the plant's systematic error (a scripted a = -K m already cuts
 C1-AW's median Az on envelope-v0 by about half: docs/generalization.md). With
-``integral_prior_gain`` = k > 0 as well, that loop (agents.integral_loop) is the agent's prior: the
+``integral_prior_gain`` = k > 0 as well, that loop (agents.integral_action) is the agent's prior: the
 action applied is clip(s a + clip(-k m)), so a = 0 gives the loop bit for bit and the agent learns a
 residual on it (its own a is what ``prev_agent_action`` holds). ``residual_authority`` = s in (0, 1]
 (default 1) bounds that residual to s of the action range on top of the loop: the learned part
@@ -74,8 +74,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agents.controller import BASES as BASES  # re-exported: the residual agents' base controllers
 from agents.controller import KIND_C1, ScriptedController, controller_step, make_controller
-from agents.integral_loop import integral_action
+from agents.integral_action import ERROR_MEAN_FIELD as ERROR_MEAN_FIELD  # re-exported
+from agents.integral_action import integral_action
 from hydro_env.core import O_ERROR, O_REWARD, EpisodeSpec, KernelModel, SimArrays, control_step
 from hydro_env.env import HydroServoEnv, action_value
 from hydro_env.jit import njit
@@ -87,11 +89,9 @@ from hydro_env.termination import STATUS_OK
 from hydro_env.validation import check_choice, check_positive, check_range
 
 CHANNELS = ("voltage", "reference", "none")
-BASES = ("C1", "C1-AW")  # base controllers (both run the C1 kernel, KIND_C1)
 N_EXTRA = 4
 # the names of the features ResidualEnv appends to the env's observation, and the optional fifth
 EXTRA_FIELDS = ("base_action", "prev_agent_action", "ref_correction", "ref_correction_rate")
-ERROR_MEAN_FIELD = "error_mean"
 REWARD_WINDOWS = ("episode", "steady")
 REWARD_BASELINES = ("none", "base")
 # the largest action_penalty: above it |a| costs more than the tracking reward can give (about 1 per step)

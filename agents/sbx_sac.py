@@ -31,7 +31,7 @@ except ImportError as e:  # the extra is not installed
                       f"({e})") from None
 
 from agents.hyperparams import ResidualSACConfig  # noqa: E402 (after XLA_FLAGS is set)
-from agents.sac import ResidualDepartures  # noqa: E402
+from agents.residual_departures import ResidualDepartures  # noqa: E402
 
 
 @jax.jit

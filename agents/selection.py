@@ -18,7 +18,6 @@ written atomically, the record last, so a selection counts once its record exist
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import shutil
@@ -29,7 +28,6 @@ from typing import Any
 import numpy as np
 
 from agents.hyperparams import check_int
-from agents.policy_file import slim_name
 from agents.training import (
     FINAL_MODEL,
     SELECTED_MODEL,
@@ -37,9 +35,10 @@ from agents.training import (
     SELECTION_FILE,
     SNAPSHOT_DIR,
     RunConfig,
-    RunFileError,
     snapshot_files,
 )
+from agents.training import read_selection as read_selection  # re-exported
+from agents.training import run_model_file as run_model_file  # re-exported
 from hydro_env.atomic import atomic_write, atomic_write_json
 
 # the suites' seeds start at 9,000,000 and training seeds are below 100: validation stays between
@@ -118,28 +117,6 @@ def play_draws(run: Any, scenarios: list[Any], seeds: list[int], zero: bool = Fa
         violated += int(m["violated"])
     return {"geo_mean_Az": geometric_mean(az), "median_Az": float(np.median(az)), "violations": violated,
             "Az": az}
-
-
-def run_model_file(run_dir: str | os.PathLike) -> str:
-    """The model file that is the run's agent: the selected one where the run holds a selection
-    record, else the final model; the full model where it exists, else its slim policy
-    (agents.policy_file) where that exists (else the full model's name, which the loader reports
-    missing)."""
-    name = SELECTED_MODEL if read_selection(run_dir) is not None else FINAL_MODEL
-    if not (Path(run_dir) / name).is_file() and (Path(run_dir) / slim_name(name)).is_file():
-        return slim_name(name)
-    return name
-
-
-def read_selection(run_dir: str | os.PathLike) -> dict[str, Any] | None:
-    """The run's selection record, or None if it has none yet."""
-    p = Path(run_dir) / SELECTION_FILE
-    if not p.is_file():
-        return None
-    try:
-        return json.loads(p.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise RunFileError(f"{p}: damaged selection record, not valid JSON ({e})") from None
 
 
 def select_checkpoint(run_dir: str | os.PathLike, selection: CheckpointSelection) -> dict[str, Any]:

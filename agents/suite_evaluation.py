@@ -5,7 +5,7 @@ One episode per condition, seeded with the condition's seed (its measurement noi
 controllers run through the compiled batch rollouts (:func:`agents.rollout.rollout`, bit-identical to
 the controller run as a policy), several at a time on threads (the kernels release the GIL); agents
 through their residual environment on the condition, one job per run directory, through a job
-mapper (``run_jobs(fn, jobs) -> results``, e.g. ``experiments.backend.run_jobs`` bound to a backend)
+mapper (``run_jobs(fn, jobs) -> results``, e.g. ``agents.job_backend.run_jobs`` bound to a backend)
 or in this process.
 
 Per condition and controller, over the scenario's steady window (2-10 s): Mz, Az, Sz, RMSE, mean |u|
@@ -60,7 +60,12 @@ from hydro_env.scenario import Scenario
 from hydro_env.suites import SUITES, load, load_data
 from hydro_env.validation import check_choice
 
-__all__ = ["AGGREGATE_KEYS", "FAIL_ERROR_SCALES", "FAIL_REFERENCE_FRACTION", "RESULT_KEYS", "SCRIPTED",
+# the fixed trajectories' evaluation seeds: 10000, 10001, ... (apart from training seeds and
+# from the suites, whose seed is the condition's)
+EVAL_SEED0 = 10_000
+
+__all__ = ["AGGREGATE_KEYS", "EVAL_SEED0", "aggregate_one",
+           "FAIL_ERROR_SCALES", "FAIL_REFERENCE_FRACTION", "RESULT_KEYS", "SCRIPTED",
            "SPEED_CONTROLLERS", "JobMapper", "agent_job", "agent_results", "aggregate", "condition_result",
            "evaluate_suite", "is_failed", "reference_peak", "scenario_record", "scripted_action_cost",
            "scripted_result", "suite_result", "summary_markdown", "time_suite_scripted", "suite_conditions"]
@@ -259,3 +264,14 @@ def summary_markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
                      + " | ".join(cells) + " |")
     lines += ["", "(V): the bounds were left; (F): failed otherwise."]
     return "\n".join(lines) + "\n"
+
+
+def _az(results: list[dict[str, Any]]) -> np.ndarray:
+    return np.array([r["Az"] for r in results], dtype=float)
+
+
+def aggregate_one(results: list[dict[str, Any]], base: list[dict[str, Any]] | None) -> dict[str, Any]:
+    """:func:`aggregate` plus the win rate against ``base`` (same conditions)."""
+    agg: dict[str, Any] = aggregate(results)
+    agg["win_rate"] = None if base is None else float(np.mean(_az(results) < _az(base)))
+    return agg

@@ -35,7 +35,7 @@ import numpy as np
 
 from agents.controller import ScriptedController, make_controller
 from agents.hyperparams import check_int
-from agents.integral_loop import integral_action
+from agents.integral_action import integral_action
 from agents.residual import CHANNEL_CODE, ResidualEnv, _residual_block
 from hydro_env.core import N_NORMALS, N_OUT, O_MARGIN, STATUS_OK
 from hydro_env.disturbance import Disturbance

@@ -423,6 +423,28 @@ def _load_policy(path: Path, config: RunConfig, env: ResidualEnv) -> SlimModel:
     return model
 
 
+def run_model_file(run_dir: str | os.PathLike) -> str:
+    """The model file that is the run's agent: the selected one where the run holds a selection
+    record, else the final model; the full model where it exists, else its slim policy
+    (agents.policy_file) where that exists (else the full model's name, which the loader reports
+    missing)."""
+    name = SELECTED_MODEL if read_selection(run_dir) is not None else FINAL_MODEL
+    if not (Path(run_dir) / name).is_file() and (Path(run_dir) / slim_name(name)).is_file():
+        return slim_name(name)
+    return name
+
+
+def read_selection(run_dir: str | os.PathLike) -> dict[str, Any] | None:
+    """The run's selection record, or None if it has none yet."""
+    p = Path(run_dir) / SELECTION_FILE
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise RunFileError(f"{p}: damaged selection record, not valid JSON ({e})") from None
+
+
 def load_run(run_dir: str | os.PathLike, env: ResidualEnv | None = None, *, scenario: str | None = None,
              allow_scenario_mismatch: bool = False, model_file: str = FINAL_MODEL
              ) -> tuple[SAC | SlimModel, RunConfig]:

@@ -20,7 +20,7 @@ that holds a benchmark's results is refused unless ``--overwrite`` (which delete
 summary.json and benchmark.md first) or ``--resume``: each finished training run keeps its result in
 ``runs/.../job_result.json``, and a resumed benchmark (the same budget and configurations, checked
 against ``DIR/benchmark_spec.json``) runs only the jobs without one. The training runs are dispatched
-through ``experiments.backend`` (``--backend process``, the default, or ``ray``); the figures do not
+through ``agents.job_backend`` (``--backend process``, the default, or ``ray``); the figures do not
 depend on the backend.
 """
 
@@ -38,11 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.hyperparams import SACConfig, check_int, read_hyperparams_file
-from agents.output_folder import ClaimedFolder, OutputFolderError, check_job, claim_folder, digest_of
-from agents.sac import AGENT_KINDS, agent_config
-from experiments.backend import Backend, add_backend_arguments, run_jobs
-from experiments.cli import (
+from agents.cli_args import (
     TIMESTEPS_MAX,
     add_algo_argument,
     check_in_file,
@@ -51,7 +47,13 @@ from experiments.cli import (
     require_modules,
     with_algo,
 )
-from experiments.plotting import save_figure
+from agents.figures import save_figure
+from agents.hyperparams import SACConfig, check_int, read_hyperparams_file
+from agents.job_backend import Backend, add_backend_arguments, run_jobs
+from agents.learning_curves import learning_curves
+from agents.output_folder import ClaimedFolder, OutputFolderError, check_job, claim_folder, digest_of
+from agents.sac import AGENT_KINDS, agent_config
+from agents.suite_evaluation import EVAL_SEED0
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import INDEX_KEYS
 from hydro_env.scenarios import SCENARIOS as ALL_SCENARIOS
@@ -60,7 +62,6 @@ from hydro_env.validation import check_choice
 SCENARIOS = ("example3", "mismatch")
 LEARNED = tuple(AGENT_KINDS)
 SCRIPTED = ("C1", "PID")
-EVAL_SEED0 = 10_000
 QUICK_OVERRIDES = {"duration": 3.0, "steady_window": (1.5, 3.0)}
 # --quick: a warm-up and critic-only phase short enough for a 300-step run to move the actor
 QUICK_HYPERPARAMS = {"learning_starts": 100, "actor_delay": 100}
@@ -177,21 +178,6 @@ def aggregate(per_seed: list[list[dict[str, Any]]]) -> dict[str, Any]:
     out["violations"] = int(sum(m["violated"] for eps in per_seed for m in eps))
     out["seeds"] = len(per_seed)
     return out
-
-
-def learning_curves(run_dirs: list[Path]) -> list[tuple[np.ndarray, np.ndarray]]:
-    curves = []
-    for d in run_dirs:
-        f = d / "monitor.csv"
-        if not f.exists():
-            continue
-        rows = [ln.split(",") for ln in f.read_text().splitlines()[2:] if ln.strip()]
-        if not rows:
-            continue
-        r = np.array([float(x[0]) for x in rows])
-        n = np.array([float(x[1]) for x in rows])
-        curves.append((np.cumsum(n), r / n))  # mean reward per agent step
-    return curves
 
 
 def plots(out: Path, results: dict[str, Any], traces: dict[str, dict[str, Any]],

@@ -11,7 +11,7 @@ One episode per condition, seeded with the condition's seed (its measurement noi
 controllers run through the compiled batch rollouts
 (:func:`agents.rollout.rollout`, bit-identical to the controller run as a policy), two at a time on
 threads (the kernels release the GIL); agents through their residual environment on the condition,
-one job per run directory, dispatched through ``experiments.backend`` (``--backend process``, the
+one job per run directory, dispatched through ``agents.job_backend`` (``--backend process``, the
 default, or ``ray``; the figures do not depend on it).
 
 Per condition and controller, over the scenario's steady window (2-10 s): Mz, Az, Sz, RMSE, mean |u|
@@ -95,8 +95,8 @@ MAP_CONTROLLERS = ("C1", "PID")
 def evaluate_suite(suite: str, controllers: list[str], agents: list[str] = (), workers: int = 2,
                    limit: int | None = None, backend: Any = None) -> dict[str, Any]:
     """:func:`agents.suite_evaluation.evaluate_suite` with the agents' jobs on ``backend`` (an
-    ``experiments.backend.Backend``; None: in this process)."""
-    from experiments.backend import run_jobs
+    ``agents.job_backend.Backend``; None: in this process)."""
+    from agents.job_backend import run_jobs
 
     mapper = None if backend is None else (lambda fn, jobs: run_jobs(fn, jobs, backend))
     return _evaluate_suite(suite, controllers, agents, workers, limit, run_jobs=mapper,
@@ -197,8 +197,8 @@ EVALUATE_ENTRIES = ("summary.json", "summary.md", "run.json", "az_cdf.png", "env
 
 
 def main(argv: list[str] | None = None) -> int:
-    from experiments.backend import add_backend_arguments, backend_from_args
-    from experiments.cli import OutPathError, check_out_dir, int_arg, require_modules
+    from agents.cli_args import OutPathError, check_out_dir, int_arg, require_modules
+    from agents.job_backend import add_backend_arguments, backend_from_args
 
     p = argparse.ArgumentParser(prog="python -m experiments.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("--suite", required=True, choices=SUITES)

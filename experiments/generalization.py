@@ -14,7 +14,7 @@ training seeds 0..K-1, optionally another base), hyperparameter overrides per ag
 controllers, the suites and the fixed trajectories. Every learned agent observes the "deployable"
 layout (no absolute time, no reference phase: hydro_env.observation).
 
-Jobs (dispatched through ``experiments.backend``; each one's result is kept in a file, so an
+Jobs (dispatched through ``agents.job_backend``; each one's result is kept in a file, so an
 interrupted benchmark continues where it stopped with ``--resume``, and finished runs can be
 committed as they complete):
 
@@ -53,8 +53,10 @@ from typing import Any
 
 import numpy as np
 
+from agents.cli_args import add_algo_argument, check_in_file, check_out_dir, require_modules, with_algo
 from agents.config_layers import load_layered
 from agents.hyperparams import SPEC_LATER
+from agents.job_backend import add_backend_arguments, backend_from_args, run_jobs
 from agents.output_folder import (
     ClaimedFolder,
     OutputFolderError,
@@ -66,9 +68,8 @@ from agents.output_folder import (
 )
 from agents.residual import BASES
 from agents.sac import AGENT_KINDS, agent_config
+from agents.suite_evaluation import EVAL_SEED0, aggregate_one
 from agents.training import TIMESTEPS_MAX
-from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
-from experiments.cli import add_algo_argument, check_in_file, check_out_dir, require_modules, with_algo
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS
@@ -83,7 +84,6 @@ GENERALIZATION_JOB = "generalization"
 # a folder's entries before owner.json: the results and the figures (agents.output_folder's legacy)
 LEGACY_ENTRIES = (*RESULT_ENTRIES, "az_cdf_*.png", "scatter_*.png", "learning_curves.png",
                   "fixed_trajectory.png")
-EVAL_SEED0 = 10_000
 ILC_SEED0 = 20_000
 AGG_KEYS = ("median_Az", "iqm_Az", "mean_Az", "cvar10_Az", "failure_rate", "violation_rate", "win_rate")
 GOAL_MEDIAN_REDUCTION = 0.5   # the issue's goals on envelope-v0, best residual against its base
@@ -229,7 +229,7 @@ class GeneralizationConfig:
             raise ResultFileError(f"{source}: {e}") from None
 
     def optional_modules(self, backend: str = "process") -> dict[str, str]:
-        """The optional modules (experiments.cli.OPTIONAL_MODULES) the benchmark's jobs import, each
+        """The optional modules (agents.cli_args.OPTIONAL_MODULES) the benchmark's jobs import, each
         with what needs it: SBX and JAX for a group on algo = "sbx", Ray for the ray backend."""
         needs: dict[str, str] = {}
         if backend == "ray":
@@ -316,7 +316,7 @@ def _scripted_job(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def _ilc_job(job: dict[str, Any]) -> dict[str, Any]:
-    from agents.ilc import run_ilc
+    from agents.iterative_learning import run_ilc
     from hydro_env.scenarios import make_scenario
 
     sc = make_scenario(job["scenario"], **job["overrides"])
@@ -460,15 +460,6 @@ def load_results(jobs: list[dict[str, Any]]) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- statistics
 def _az(results: list[dict[str, Any]]) -> np.ndarray:
     return np.array([r["Az"] for r in results], dtype=float)
-
-
-def aggregate_one(results: list[dict[str, Any]], base: list[dict[str, Any]] | None) -> dict[str, Any]:
-    """experiments.evaluate.aggregate plus the win rate against ``base`` (same conditions)."""
-    from agents.suite_evaluation import aggregate
-
-    agg: dict[str, Any] = aggregate(results)
-    agg["win_rate"] = None if base is None else float(np.mean(_az(results) < _az(base)))
-    return agg
 
 
 def aggregate_seeds(per_seed: list[list[dict[str, Any]]], base: list[dict[str, Any]]) -> dict[str, Any]:
@@ -655,7 +646,7 @@ def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
 def figures(summary: dict[str, Any], out: Path, cfg: GeneralizationConfig,
             logs: dict[str, Curves] | None = None) -> list[str]:
     """The figures; ``logs`` are the groups' learning curves (default: read_learning_curves)."""
-    from experiments.plotting import save_figure
+    from agents.figures import save_figure
 
     files = []
     base, best = summary["base"], summary["best_residual"]
@@ -729,7 +720,7 @@ Curves = list[tuple[np.ndarray, np.ndarray]]
 def read_learning_curves(cfg: GeneralizationConfig, out: Path) -> dict[str, Curves]:
     """Each group's training logs (``monitor.csv``: reward and length per episode); a damaged log
     raises ResultFileError naming it."""
-    from experiments.benchmark import learning_curves
+    from agents.learning_curves import learning_curves
 
     logs: dict[str, Curves] = {}
     for g in cfg.learned:

@@ -1,4 +1,4 @@
-"""Iterative learning control on a repeated trajectory: Az per iteration (agents/ilc.py).
+"""Iterative learning control on a repeated trajectory: Az per iteration (agents/iterative_learning.py).
 
     python -m experiments.ilc --scenario mismatch --base C1 --iterations 10 --out DIR \
         [--seed0 S] [--kp KP] [--kd KD] [--q-cutoff-hz HZ] [--shift-s S] [--bound-margin M]
@@ -15,9 +15,9 @@ import argparse
 import dataclasses
 import time
 
-from agents.ilc import BASES, DEFAULT_SEED0, ILCConfig, run_ilc
+from agents.cli_args import OutPathError, check_out_dir, int_arg, seed_arg
+from agents.iterative_learning import BASES, DEFAULT_SEED0, ILCConfig, run_ilc
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder, read_owner
-from experiments.cli import OutPathError, check_out_dir, int_arg, seed_arg
 from hydro_env.atomic import atomic_write_json
 from hydro_env.metrics import AZ
 from hydro_env.scenarios import SCENARIOS

@@ -1,4 +1,4 @@
-"""The scripted integral loop on C1-AW (agents.integral_loop) on the envelope suites.
+"""The scripted integral loop on C1-AW (agents.integral_action) on the envelope suites.
 
     python -m experiments.integral_loop --out results/integral-loop
 
@@ -28,14 +28,13 @@ from typing import Any
 
 import numpy as np
 
+from agents.cli_args import OutPathError, check_out_dir
 from agents.evaluation import evaluate_policy
-from agents.integral_loop import IntegralLoop
+from agents.integral_action import IntegralLoop
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.sac import agent_config
-from agents.suite_evaluation import condition_result
+from agents.suite_evaluation import EVAL_SEED0, aggregate_one, condition_result
 from agents.training import residual_env
-from experiments.cli import OutPathError, check_out_dir
-from experiments.generalization import EVAL_SEED0, aggregate_one
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.scenarios import make_scenario
 from hydro_env.suites import load, load_data
@@ -110,7 +109,7 @@ def markdown(summary: dict[str, Any]) -> str:
     t, m = summary["tuning"], summary["meta"]
     lines = [f"# {NAME} on the envelope suites", "",
              f"`{m['command']}`; {m['wall_s']:.0f} s on {m['machine']}.", "",
-             f"Integral loop a = clip(-k m) on C1-AW's reference channel (agents/integral_loop.py): "
+             f"Integral loop a = clip(-k m) on C1-AW's reference channel (agents/integral_action.py): "
              f"m = the leaky mean of the observed log-error over tau = {m['tau_s']} s, channel filter "
              f"{m['filter_hz']} Hz. k chosen on {t['seeds'][1] - t['seeds'][0] + 1} draws of "
              f"`{t['family']}` (seeds {t['seeds'][0]}..{t['seeds'][1]}), not on the suites.", "",

@@ -37,7 +37,7 @@ between them (:func:`agents.statistics.shared_ranks`).
 Writes ``leaderboard.json`` (complete or absent; it holds every row's per-condition scores, so the
 table regenerates from it: :func:`build_board`), ``leaderboard.md``, ``intervals.png`` and
 ``profiles.png`` (the fraction of a row's episodes with Az at or below each value). Jobs run on the
-process pool of ``experiments.backend`` (``--workers``, 2). Every figure but the timings regenerates
+process pool of ``agents.job_backend`` (``--workers``, 2). Every figure but the timings regenerates
 bit for bit from the command.
 """
 
@@ -57,12 +57,12 @@ from typing import Any
 import numpy as np
 
 from agents import statistics as st
+from agents.cli_args import OutPathError, check_out_dir
 from agents.controller import REGISTRY
 from agents.evaluation import PolicyError, ResidualAgent, evaluate, policy_kind
-from agents.integral_loop import IntegralLoop
+from agents.integral_action import IntegralLoop
+from agents.job_backend import Backend, run_jobs
 from agents.suite_evaluation import scripted_action_cost, suite_conditions
-from experiments.backend import Backend, run_jobs
-from experiments.cli import OutPathError, check_out_dir
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 
 ROOT = Path(__file__).resolve().parent.parent

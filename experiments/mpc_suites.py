@@ -35,8 +35,8 @@ import numpy as np
 
 from agents.controller import make_controller
 from agents.evaluation import AGGREGATE_KEYS, aggregate, episode_metrics, suite_result
+from agents.job_backend import Backend, add_backend_arguments, backend_from_args, run_jobs
 from agents.rollout import L_E, L_T, L_U, rollout
-from experiments.backend import Backend, add_backend_arguments, backend_from_args, run_jobs
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.scenarios import make_scenario
 from hydro_env.suites import SUITES, load, load_data

@@ -33,11 +33,11 @@ from agents.c1 import (
     S_N1,
     S_N2,
 )
+from agents.cli_args import OutPathError, check_out_dir
 from agents.controller import make_controller
+from agents.figures import save_figure
 from agents.output_folder import OutputFolderError, claim_folder
 from agents.rollout import L_E, L_F1, L_F2, L_P1, L_P2, L_T, L_U, L_Y, L_YD, Trajectory, rollout
-from experiments.cli import OutPathError, check_out_dir
-from experiments.plotting import save_figure
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import tracking_indices
 from hydro_env.scenario import Scenario

@@ -30,7 +30,7 @@ import numpy as np
 from agents.adversaries import ADVERSARIES, ADVERSARY_CHANNELS, adversary_env, make_adversary
 from agents.evaluation import RunEvaluator, condition_result, evaluate_policy, scripted_result
 from agents.supervisor import STAT_KEYS, SupervisedEnv, SupervisorConfig
-from hydro_env.atomic import atomic_write_json, atomic_write_text
+from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 from hydro_env.suites import load, load_data
 
 SUITE_NAMES = ("envelope-v0", "envelope-ood-v0")
@@ -149,7 +149,38 @@ def summarize(out: Path, names: list[str], limit: int | None, meta: dict[str, An
                                                       for label, res in per.items()}}
     atomic_write_json(out / "summary.json", summary)
     atomic_write_text(out / "summary.md", summary_markdown(summary))
+    plot_violations(summary, out / "violations.png")
     return summary
+
+
+def plot_violations(summary: dict[str, Any], path: Path) -> None:
+    """Per row group and suite: the conditions left where C1-AW alone stays inside (summed over a
+    group's seeds), without and with the supervisor."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(summary["suites"]), figsize=(10, 4.2), sharey=True, squeeze=False)
+    for ax, (suite, s) in zip(axes[0], summary["suites"].items()):
+        groups = {g: labels for g, labels in _group_rows(s["aggregate"]).items()
+                  if not g.endswith(SUPERVISED) and g != BASE}
+        names = list(groups)
+        off = [sum(s["aggregate"][label].get("violations_where_base_holds", 0) for label in groups[g])
+               for g in names]
+        on = [sum(s["aggregate"][label + SUPERVISED].get("violations_where_base_holds", 0)
+                  for label in groups[g] if label + SUPERVISED in s["aggregate"]) for g in names]
+        x = np.arange(len(names))
+        ax.bar(x - 0.2, off, 0.4, label="without supervisor")
+        ax.bar(x + 0.2, on, 0.4, label="with supervisor")
+        ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
+        ax.set_title(f"{suite} ({len(s['conditions'])} conditions)", fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0][0].set_ylabel("episodes that left the bounds\nwhere C1-AW alone stays inside")
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=80, format="png"))
+    plt.close(fig)
 
 
 def _group_rows(agg: dict[str, Any]) -> dict[str, list[str]]:
@@ -203,7 +234,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from experiments.cli import out_dir_arg
+    from agents.cli_args import out_dir_arg
 
     p = argparse.ArgumentParser(prog="python -m experiments.supervisor_suites",
                                 description=__doc__.split("\n")[0])

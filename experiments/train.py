@@ -27,10 +27,7 @@ import json
 import warnings
 from typing import Any
 
-from agents.hyperparams import read_hyperparams_file
-from agents.sac import AGENT_KINDS, agent_config
-from agents.training import TIMESTEPS_MAX, RunFileError, RunMismatchError, train
-from experiments.cli import (
+from agents.cli_args import (
     OutPathError,
     add_algo_argument,
     check_in_file,
@@ -40,6 +37,9 @@ from experiments.cli import (
     seed_arg,
     with_algo,
 )
+from agents.hyperparams import read_hyperparams_file
+from agents.sac import AGENT_KINDS, agent_config
+from agents.training import TIMESTEPS_MAX, RunFileError, RunMismatchError, train
 from hydro_env.curriculum import WideningCurriculum
 from hydro_env.families import FAMILY_NAMES
 from hydro_env.scenarios import SCENARIOS, make_scenario

@@ -39,9 +39,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
-from experiments.backend import add_backend_arguments, backend_from_args, run_jobs
-from experiments.cli import (
+from agents.cli_args import (
     TIMESTEPS_MAX,
     OutPathError,
     add_algo_argument,
@@ -52,6 +50,8 @@ from experiments.cli import (
     seed_arg,
     with_algo,
 )
+from agents.job_backend import add_backend_arguments, backend_from_args, run_jobs
+from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from hydro_env.atomic import atomic_write_json
 
 TUNE_EVAL_SEED0 = 20_000      # evaluation seeds of tuning: apart from the benchmark's 10000...

@@ -8,7 +8,11 @@ Beside them the control effort of the applied voltage u [V]. Every metric key is
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+from hydro_env.scenario import Scenario
 
 MZ, AZ, SZ, RMSE = "Mz", "Az", "Sz", "RMSE"
 TRACKING_KEYS = (MZ, AZ, SZ, RMSE)
@@ -38,3 +42,18 @@ def control_effort(u: np.ndarray, u_max: float) -> dict[str, float]:
     u = np.asarray(u, dtype=float)
     return {MEAN_ABS_U: float(np.mean(np.abs(u))), TV_U: float(np.sum(np.abs(np.diff(u)))),
             SATURATION_FRACTION: float(np.mean(np.abs(u) >= u_max * (1 - 1e-9)))}
+
+
+def episode_metrics(t: np.ndarray, e: np.ndarray, u: np.ndarray, sc: Scenario,
+                    violated: bool) -> dict[str, Any]:
+    """The indices of one episode over the scenario's steady window: Mz, Az, Sz, RMSE, the control
+    effort and saturation (of ``u`` in V) and whether the bounds were left; ``t`` in s, ``e`` in m."""
+    t0, t1 = sc.steady_window
+    sel = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
+    if not np.any(sel):  # the episode ended before the window: judge what there is
+        sel = np.ones_like(t, dtype=bool)
+        t0, t1 = float(t[0]), float(t[-1])
+    ind = tracking_indices(t[sel], e[sel], (t0, t1))
+    ind.update(control_effort(u[sel], sc.u_max))
+    ind[VIOLATED] = bool(violated)
+    return ind

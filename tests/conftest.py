@@ -50,7 +50,7 @@ try:
     import numpy as np
     from agents.controller import make_controller
     from agents.rollout import rollout
-    from experiments.backend import warm_numba_cache
+    from agents.job_backend import warm_numba_cache
     from hydro_env.scenarios import make_scenario
     from hydro_env.vector_env import HydroServoVectorEnv
     warm_numba_cache()  # the env's and the residual env's kernels

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from experiments.backend import Backend, parse_address, run_jobs
+from agents.job_backend import Backend, parse_address, run_jobs
 
 
 def square(job: dict[str, Any]) -> dict[str, Any]:
@@ -109,11 +109,11 @@ def test_a_dead_worker_is_retried_and_reported_once(tmp_path: Path) -> None:
 
 def test_pool_workers_are_fresh_processes_forked_with_the_heavy_modules_loaded() -> None:
     """On Linux the pool forks its workers from a fork server that imported torch and the project
-    once (experiments.worker_preload), with one BLAS/OpenMP thread, and never JAX; each worker is a
+    once (agents.worker_preload), with one BLAS/OpenMP thread, and never JAX; each worker is a
     process of its own, not this one."""
     import multiprocessing
 
-    from experiments.backend import pool_context
+    from agents.job_backend import pool_context
 
     if "forkserver" not in multiprocessing.get_all_start_methods():
         assert pool_context().get_start_method() == "spawn"

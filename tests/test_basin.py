@@ -1,5 +1,5 @@
 """Cheap basin facts (docs/c1-envelope.md): from far starts C1-AW converges to its nominal error,
-the paper's C1 does not; and the helpers of experiments.basin."""
+the paper's C1 does not; and the helpers of experiments.studies.basin."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 from agents.controller import make_controller
 from agents.rollout import L_E, L_T, rollout
-from experiments.basin import MARGIN, holds, starts, window_means
+from experiments.studies.basin import MARGIN, holds, starts, window_means
 from hydro_env.metrics import tracking_indices
 from hydro_env.scenarios import make_scenario
 

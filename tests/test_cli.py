@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-import experiments.long_run as long_run
-import experiments.probe_residual as probe_residual
+import experiments.checks.long_run as long_run
 import experiments.reproduce_paper as reproduce_paper
-from experiments.cli import OutPathError, check_out_dir, check_out_file, int_arg, out_dir_arg, seed_arg
+import experiments.studies.probe_residual as probe_residual
+from agents.cli_args import OutPathError, check_out_dir, check_out_file, int_arg, out_dir_arg, seed_arg
 
 UNWRITABLE = "/proc/hydroservo-out"  # /proc takes no new entries, even for root
 
@@ -131,8 +131,8 @@ def test_long_run_writes_its_result(tmp_path):
 
 
 def test_algo_choices_are_the_configurations_and_with_algo_sets_every_agent(monkeypatch):
+    from agents.cli_args import ALGO_CHOICES, with_algo
     from agents.hyperparams import ALGOS
-    from experiments.cli import ALGO_CHOICES, with_algo
 
     assert ALGO_CHOICES == ALGOS
     sections = {"sac": {"gamma": 0.9}}

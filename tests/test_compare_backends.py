@@ -1,4 +1,4 @@
-"""experiments.compare_backends: the seed spread recovered from the benchmark's t-interval, Welch's
+"""experiments.studies.compare_backends: the seed spread recovered from the benchmark's t-interval, Welch's
 test against SciPy's, and the refusal of unequal budgets."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 
 from experiments.benchmark import mean_ci
-from experiments.compare_backends import _std, compare, welch
+from experiments.studies.compare_backends import _std, compare, welch
 
 
 def _summary(values: dict[str, list[float]], budget: dict | None = None) -> dict:

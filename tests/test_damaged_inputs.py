@@ -133,8 +133,8 @@ def test_resume_past_a_finished_run_without_checkpoints_is_refused_and_keeps_it(
 
 
 def test_the_cli_budget_bound_is_the_training_bound():
+    from agents import cli_args as cli
     from agents.training import TIMESTEPS_MAX
-    from experiments import cli
 
     assert cli.TIMESTEPS_MAX == TIMESTEPS_MAX == 10**9
 
@@ -305,7 +305,7 @@ def test_summarize_refuses_a_garbage_training_log_before_writing_anything(benchm
 def test_generalization_checks_the_jax_extra_before_any_work(tmp_path, capsys, monkeypatch):
     """Item 5: a group on algo = "sbx" without SBX installed (simulated): one line naming the extra,
     nothing created."""
-    from experiments import cli
+    from agents import cli_args as cli
     from experiments.generalization import main
 
     monkeypatch.setattr(cli, "module_installed", lambda name: name not in ("sbx", "jax"))
@@ -362,7 +362,7 @@ def test_u_max_is_bounded_with_the_field_and_range_named():
 
 def test_train_checks_the_jax_extra_of_a_hyperparameter_set_before_any_work(tmp_path, capsys, monkeypatch):
     """Item 5 in train: algo = "sbx" from --set (not only --algo) without SBX (simulated)."""
-    from experiments import cli
+    from agents import cli_args as cli
 
     monkeypatch.setattr(cli, "module_installed", lambda name: name not in ("sbx", "jax"))
     msg = _refused(capsys, lambda: _train_cli(tmp_path / "run", "--timesteps", "100", "--set", "algo=sbx"))

@@ -10,7 +10,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from experiments.env_docs import PAGE, render
+from experiments.checks.env_docs import PAGE, render
 from hydro_env.env import HydroServoEnv
 
 REPO = Path(__file__).resolve().parent.parent
@@ -98,7 +98,8 @@ def test_every_docs_page_is_in_the_site_nav():
 
 def test_environment_page_is_the_env_docstring():
     assert PAGE.read_text(encoding="utf-8") == render(), \
-        "docs/environment.md differs from HydroServoEnv's docstring: run python -m experiments.env_docs"
+        ("docs/environment.md differs from HydroServoEnv's docstring: "
+         "run python -m experiments.checks.env_docs")
 
 
 def test_environment_page_refuses_a_docstring_without_gymnasium_sections(monkeypatch):

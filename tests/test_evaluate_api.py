@@ -18,7 +18,7 @@ from agents.evaluation import (
     evaluate,
     scripted_result,
 )
-from agents.integral_loop import IntegralLoop
+from agents.integral_action import IntegralLoop
 from agents.sac import agent_config
 from hydro_env.suites import load, load_data
 

@@ -253,7 +253,7 @@ def test_tiny_benchmark_writes_the_summary_schema(tiny_benchmark: tuple[Path, Pa
 def test_selection_effect_replays_the_last_model_beside_the_selected_one(
         tiny_benchmark: tuple[Path, Path, dict]) -> None:
     from agents.evaluation import evaluate_run
-    from experiments.selection_effect import main
+    from experiments.studies.selection_effect import main
     from hydro_env.suites import load
 
     _, out, summary = tiny_benchmark
@@ -345,7 +345,8 @@ def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
     assert m["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9 if results != "generalization-30k" else 0.02)
     assert int(m["violated"]) <= row["violated"][name]
     effect = root / "selection_effect.json"
-    if effect.is_file():  # the run's last model is another one, replayed by experiments.selection_effect
+    # the run's last model is another one, replayed by experiments.studies.selection_effect
+    if effect.is_file():
         (seed0, *_) = json.loads(effect.read_text())["groups"][name]["per_seed"]
         (last,) = evaluate_run(run, load("envelope-v0")[i], [row["seed"]], model_file="model.zip")
         assert last["Az"] == pytest.approx(seed0["suites"]["envelope-v0"]["last_Az"][i], rel=1e-9)
@@ -353,13 +354,13 @@ def test_evaluate_run_reproduces_a_committed_condition(results: str) -> None:
 
 
 def test_policy_slope_of_a_committed_run_matches_a_finite_difference_by_hand() -> None:
-    """experiments.policy_slope on the main benchmark's best residual (the error-history feature
+    """experiments.studies.policy_slope on the main benchmark's best residual (the error-history feature
     on the loop), seed 0, one condition: the slope it reports is the median of the policy's finite
     differences in the field, recomputed here at the first sampled step; an unknown field is
     refused by name."""
     pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
     from agents.evaluation import RunEvaluator
-    from experiments.policy_slope import policy_slope
+    from experiments.studies.policy_slope import policy_slope
     from hydro_env.suites import load, load_data
 
     run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization" / "runs"

@@ -1,4 +1,4 @@
-"""agents/ilc.py: the Q-filtered PD-type ILC on the reference of C1 / C1-AW.
+"""agents/iterative_learning.py: the Q-filtered PD-type ILC on the reference of C1 / C1-AW.
 
 Short scenarios (2-3 s) keep the file at a few seconds once the kernels are compiled.
 """
@@ -10,9 +10,9 @@ import math
 import numpy as np
 import pytest
 
-import agents.ilc as ilc
+import agents.iterative_learning as ilc
 from agents.evaluation import evaluate_scripted
-from agents.ilc import ILCConfig, correction_band, correction_rates, ilc_update, run_ilc
+from agents.iterative_learning import ILCConfig, correction_band, correction_rates, ilc_update, run_ilc
 from hydro_env.measurement import M_DDYD, M_DYD, M_F1, M_F2, M_T, M_YD
 from hydro_env.scenarios import make_scenario
 

@@ -1,4 +1,4 @@
-"""The scripted integral loop (agents.integral_loop) and its experiment."""
+"""The scripted integral loop (agents.integral_action) and its experiment."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from agents.evaluation import evaluate_policy
 from agents.hyperparams import ResidualSACConfig
-from agents.integral_loop import IntegralLoop
+from agents.integral_action import IntegralLoop
 from agents.residual import ERROR_MEAN_FIELD, make_residual_env
 from experiments import integral_loop
 
@@ -126,11 +126,11 @@ def test_the_residual_authority_scales_the_agent_s_part_only():
 
 
 def test_compare_conditions_against_the_committed_loop_by_hand():
-    """experiments.compare_conditions on the committed error-history run: seed 0's figures from the
+    """experiments.studies.compare_conditions on the committed error-history run: seed 0's figures from the
     two summaries by hand; a group the summary lacks is refused by name."""
     from pathlib import Path
 
-    from experiments.compare_conditions import compare
+    from experiments.studies.compare_conditions import compare
 
     root = Path(__file__).resolve().parents[1] / "results"
     group = "SAC-residual-ref-error-mean"
@@ -149,7 +149,7 @@ def test_compare_conditions_against_the_committed_loop_by_hand():
 
 
 def test_compare_conditions_refuses_a_folder_as_its_output(tmp_path, capsys):
-    from experiments.compare_conditions import main
+    from experiments.studies.compare_conditions import main
 
     with pytest.raises(SystemExit) as info:
         main(["--learned", "results/generalization-error-mean", "--group", "g", "--out", str(tmp_path)])
@@ -158,7 +158,7 @@ def test_compare_conditions_refuses_a_folder_as_its_output(tmp_path, capsys):
 
 
 def test_training_return_of_a_run_by_hand(tmp_path):
-    """experiments.training_return on one draw, for a run with the error-history feature and no loop
+    """experiments.studies.training_return on one draw, for a run with the error-history feature and no loop
     prior (a short one trained here, as the study's runs were set up): the zero action's mean
     reward per step is the mean over every control period of -log(1 + |e| / e_s), from the error
     trace of the same episode run through agents.evaluation; the loop's Az is IntegralLoop's on the
@@ -166,7 +166,7 @@ def test_training_return_of_a_run_by_hand(tmp_path):
     from agents.evaluation import RunEvaluator, evaluate_residual
     from agents.sac import agent_config
     from agents.training import train
-    from experiments.training_return import DRAW_SEED0, run_returns
+    from experiments.studies.training_return import DRAW_SEED0, run_returns
     from hydro_env.families import get_family
     from hydro_env.family import scenario_from_draw
 

@@ -79,12 +79,12 @@ def test_the_oracle_equals_the_mpc_without_mismatch():
     same model settings), so the commands are identical."""
     sc = make_scenario("example3", duration=0.3, **NO_DIST)
     mpc = rollout(make_controller("MPC", sc, valve_bandwidth_hz=0.0), sc, seed=3)
-    oracle = rollout(make_controller("MPC-oracle", sc, substep=2e-3), sc, seed=3)
+    oracle = rollout(make_controller("MPC-oracle", sc, substep=2e-3, r_du=1e-3), sc, seed=3)
     np.testing.assert_array_equal(mpc[L_U], oracle[L_U])
     # with a mismatch they differ: the oracle's model is the true plant
     sm = make_scenario("mismatch", duration=0.3)
     a = rollout(make_controller("MPC", sm, valve_bandwidth_hz=0.0), sm, seed=3)
-    b = rollout(make_controller("MPC-oracle", sm, substep=2e-3), sm, seed=3)
+    b = rollout(make_controller("MPC-oracle", sm, substep=2e-3, r_du=1e-3), sm, seed=3)
     assert not np.array_equal(a[L_U], b[L_U])
 
 

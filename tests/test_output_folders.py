@@ -484,7 +484,8 @@ def test_benchmark_replot_of_a_missing_folder_creates_nothing(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- the other jobs
 def _jobs() -> list:
-    from experiments import basin, compare_backends, ilc, integral_loop, reproduce_paper
+    from experiments import ilc, integral_loop, reproduce_paper
+    from experiments.studies import basin, compare_backends
 
     return [(basin.main, ["--no-figures", "--no-suites"]),
             (ilc.main, ["--scenario", "example3", "--iterations", "0"]),
@@ -515,7 +516,7 @@ def test_every_job_refuses_another_jobs_folder_and_unrelated_files(tmp_path, cap
 
 
 def test_a_refused_compare_backends_creates_no_out(tmp_path, capsys):
-    from experiments import compare_backends
+    from experiments.studies import compare_backends
 
     out = tmp_path / "new" / "cmp"
     with pytest.raises(SystemExit) as e:

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from experiments import long_run
 from experiments.bench import driver as bench
+from experiments.checks import long_run
 
 
 @pytest.mark.costly(4)

@@ -1,4 +1,4 @@
-"""experiments.validation_scores: a sweep's runs scored on the held-out family draws."""
+"""experiments.studies.validation_scores: a sweep's runs scored on the held-out family draws."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from agents.selection import geometric_mean
-from experiments.validation_scores import differing, main, run_dirs
+from experiments.studies.validation_scores import differing, main, run_dirs
 
 GROUP = Path(__file__).resolve().parents[1] / "results/generalization/runs/SAC-residual-ref-on-loop"
 

@@ -37,7 +37,7 @@ def train_job(job: dict[str, Any]) -> dict[str, Any]:
 def _ray_throughput(cpus: int, n_jobs: int, timesteps: int, root: Path) -> float:
     import ray
 
-    from experiments.backend import Backend, run_jobs
+    from agents.job_backend import Backend, run_jobs
 
     ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False, configure_logging=False)
     try:
@@ -70,7 +70,7 @@ def bench_distributed(budget: Budget = FULL) -> dict[str, Any]:
     if budget.ray_jobs == 0:  # the tiny budget: starting Ray twice would be most of a smoke run
         return {"ray_speedup_2_workers": None, "ray_overhead_s": None,
                 "ray_note": "not measured on this budget"}
-    from experiments.backend import warm_numba_cache
+    from agents.job_backend import warm_numba_cache
 
     warm_numba_cache()
     with tempfile.TemporaryDirectory() as tmp:

@@ -8,8 +8,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from agents.cli_args import OutPathError, check_out_file
 from experiments.bench.common import FULL, TARGETS, TINY, Budget, load_average, machine
-from experiments.cli import OutPathError, check_out_file
 
 
 def sections() -> tuple[tuple[str, Callable[[Budget], dict[str, Any]]], ...]:
@@ -18,7 +18,7 @@ def sections() -> tuple[tuple[str, Callable[[Budget], dict[str, Any]]], ...]:
     from experiments.bench.distributed import bench_distributed
     from experiments.bench.first_use import bench_import
     from experiments.bench.reproduce import bench_reproduce
-    from experiments.bench.sac import bench_sac
+    from experiments.bench.sac_training import bench_sac
     from experiments.bench.sbx import bench_sbx
     from experiments.bench.solve_ivp import bench_solve_ivp
     from experiments.bench.step import bench_step

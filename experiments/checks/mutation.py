@@ -14,8 +14,8 @@ Mutants marked ``equivalent`` cannot change any observable result; the reason is
 they do not count in the score. Before the mutants, the selected tests run on the unmutated copy: they
 must pass, or the check stops.
 
-    python -m experiments.mutation --out results/mutation.json            # all mutants, ~15 min
-    python -m experiments.mutation --only c1 residual --jobs 2            # a subset, two at a time
+    python -m experiments.checks.mutation --out results/mutation.json            # all mutants, ~15 min
+    python -m experiments.checks.mutation --only c1 residual --jobs 2            # a subset, two at a time
 
 This is an experiment, not a CI step (docs/testing.md has the last result).
 """
@@ -37,7 +37,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from experiments.cli import out_file_arg
+from agents.cli_args import out_file_arg
 from hydro_env.atomic import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -315,7 +315,8 @@ def main(argv: list[str] | None = None) -> dict:
         "stale": [r["name"] for r in rows if r["status"] == "stale"],
         "invalid": [r["name"] for r in rows if r["status"] == "invalid"],
         "source": source, "jit": "disabled (HYDROSERVO_DISABLE_JIT=1)",
-        "command": "python -m experiments.mutation " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": "python -m experiments.checks.mutation "
+                   + " ".join(argv if argv is not None else sys.argv[1:]),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
         "baseline_s": round(base_s, 1), "total_s": round(time.perf_counter() - t_start, 1),
         "mutants": rows,

@@ -22,14 +22,15 @@ on the frozen suites.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from hydro_env.validation import check_range
 
-if TYPE_CHECKING:
-    from agents.residual import ResidualEnv
+# the residual env's error-history feature this loop reads (agents.residual imports the name from here:
+# the learned side builds on the scripted loop, never the other way round)
+ERROR_MEAN_FIELD = "error_mean"
 
 
 def integral_action(gain: float, m: float) -> float:
@@ -48,10 +49,9 @@ class IntegralLoop:
     def __post_init__(self) -> None:
         check_range("gain", self.gain, 0.0, 1e4)
 
-    def policy(self, env: ResidualEnv):
-        """``act(obs) -> action`` for ``env``; refused (ValueError) on an env without the feature."""
-        from agents.residual import ERROR_MEAN_FIELD
-
+    def policy(self, env: Any):
+        """``act(obs) -> action`` for ``env`` (a ``ResidualEnv``, anything with its ``observation_fields``);
+        refused (ValueError) on an env without the feature."""
         if ERROR_MEAN_FIELD not in env.observation_fields:
             raise ValueError(f"IntegralLoop needs the residual env's {ERROR_MEAN_FIELD!r} feature: build "
                              "the env with error_mean_s > 0 (its observation fields are "

@@ -1,6 +1,6 @@
 """What the checkpoint selection changed: the selected model against the last one of the same run.
 
-    python -m experiments.selection_effect --benchmark results/generalization \
+    python -m experiments.studies.selection_effect --benchmark results/generalization \
         [--out results/generalization/selection_effect.json]
 
 For every learned group of a generalisation benchmark that chose its checkpoints (``select`` in its
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.cli import out_file_arg
+from agents.cli_args import out_file_arg
 from hydro_env.atomic import atomic_write_json
 
 

@@ -1,6 +1,6 @@
 """Does SAC find a better policy than the scripted integral loop on its own training objective?
 
-    python -m experiments.training_return --runs results/generalization-error-mean/runs/GROUP \
+    python -m experiments.studies.training_return --runs results/generalization-error-mean/runs/GROUP \
         [--draws 16] [--gain 6] [--out FILE]
 
 For each training run of a group (its seedK folders): on ``--draws`` draws of the run's training
@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from agents.cli_args import out_file_arg
 from agents.evaluation import RunEvaluator, evaluate_residual
-from agents.integral_loop import IntegralLoop
-from experiments.cli import out_file_arg
+from agents.integral_action import IntegralLoop
 from hydro_env.atomic import atomic_write_json
 from hydro_env.families import get_family
 from hydro_env.family import scenario_from_draw

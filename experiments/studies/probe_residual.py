@@ -2,7 +2,7 @@
 channel, for a few correction sizes and filter bandwidths (the probe behind the choice of 0.3 mm at
 2 Hz in agents/hyperparams.py).
 
-    python -m experiments.probe_residual [--scenarios example3 mismatch] [--seed 0] [--out FILE.json]
+    python -m experiments.studies.probe_residual [--scenarios example3 mismatch] [--seed 0] [--out FILE.json]
 
 Prints, per setting, Az of the true error over the scenario's steady window and the episode's end.
 """
@@ -13,9 +13,9 @@ import argparse
 
 import numpy as np
 
+from agents.cli_args import out_file_arg, seed_arg
 from agents.evaluation import evaluate_residual
 from agents.residual import make_residual_env
-from experiments.cli import out_file_arg, seed_arg
 from hydro_env.atomic import atomic_write_json
 from hydro_env.scenarios import SCENARIOS
 

@@ -1,6 +1,6 @@
 """Training runs scored on held-out draws of their family: how a setting is chosen without the suites.
 
-    python -m experiments.validation_scores --groups results/A/runs/GROUP [results/B/runs/GROUP ...] \
+    python -m experiments.studies.validation_scores --groups results/A/runs/GROUP [results/B/runs/GROUP ...] \
         [--model final|agent] [--draws 32] [--seed0 40000] [--out FILE]
 
 Every run folder under each group folder (its training seeds) plays one deterministic episode on
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.cli import out_file_arg
+from agents.cli_args import out_file_arg
 from hydro_env.atomic import atomic_write_json
 
 MODELS = ("final", "agent")

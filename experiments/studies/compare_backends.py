@@ -1,7 +1,7 @@
 """Two learning benchmarks of the same budget side by side, one per SAC backend: each agent's indices
 with their 95 % intervals over training seeds, Welch's t-test on the seed means, and the wall times.
 
-    python -m experiments.compare_backends --a results/benchmark --b results/benchmark-sbx \
+    python -m experiments.studies.compare_backends --a results/benchmark --b results/benchmark-sbx \
         [--out results/benchmark-sbx]
 
 Writes ``OUT/backend_comparison.json`` and ``OUT/backend_comparison.md`` (default OUT: the --b
@@ -19,8 +19,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from agents.cli_args import check_out_dir
 from agents.output_folder import Owner, check_folder, claim_folder, hold_folder
-from experiments.cli import check_out_dir
 
 INDICES = ("Mz", "Az", "Sz")
 

@@ -1,6 +1,6 @@
 """How a trained run's deterministic policy depends on one observation field, along its own episodes.
 
-    python -m experiments.policy_slope --run RUN_DIR --field error_mean [--conditions 8] [--out FILE]
+    python -m experiments.studies.policy_slope --run RUN_DIR --field error_mean [--conditions 8] [--out FILE]
 
 (RUN_DIR e.g. results/generalization-error-mean/runs/SAC-residual-ref-error-mean/seed0)
 
@@ -8,7 +8,7 @@ On the first ``--conditions`` conditions of ``--suite`` (envelope-v0), every 10t
 the first 3 s, the finite-difference slope da/dx of the policy in the field (a step of ``--step`` in
 the field, the rest of the observation as observed), and the actions' sizes. For a run with the
 error-history feature this says how much integral action the agent learned: the scripted loop of
-agents.integral_loop has slope -k everywhere (k = 6 in results/integral-loop).
+agents.integral_action has slope -k everywhere (k = 6 in results/integral-loop).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.cli_args import out_file_arg
 from agents.evaluation import RunEvaluator
-from experiments.cli import out_file_arg
 from hydro_env.atomic import atomic_write_json
 from hydro_env.suites import SUITES, load, load_data
 

@@ -1,7 +1,7 @@
 """A learned group of a generalisation benchmark against the scripted integral loop, condition by
 condition on the same suite (the same conditions and seeds in both summaries).
 
-    python -m experiments.compare_conditions --learned results/generalization-integral-prior \
+    python -m experiments.studies.compare_conditions --learned results/generalization-integral-prior \
         --group SAC-residual-ref-on-loop [--loop results/integral-loop] [--suite envelope-v0]
 
 For each training seed: the median Az of the group over the loop's, the share of conditions where

@@ -1,4 +1,4 @@
-"""Imported once by the process pool's fork server (experiments.backend), so that each worker it
+"""Imported once by the process pool's fork server (agents.job_backend), so that each worker it
 forks starts with the heavy modules loaded instead of importing them again (about 3.5 CPU-s per
 worker: torch, Stable-Baselines3, numba and the kernels' modules).
 

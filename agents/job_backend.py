@@ -202,14 +202,14 @@ def run_jobs(fn: Callable[[Job], Result], jobs: Sequence[Job], backend: Backend,
 
 def pool_context() -> Any:
     """The process pool's start method: a fork server where the platform has one (Linux, macOS), which
-    imports :mod:`experiments.worker_preload` once and forks the workers from that clean process
+    imports :mod:`agents.worker_preload` once and forks the workers from that clean process
     (fresh processes, as with spawn, without spawn's 3.5 CPU-s of imports in each); spawn elsewhere."""
     import multiprocessing
 
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return get_context("spawn")
     ctx = get_context("forkserver")
-    ctx.set_forkserver_preload(["experiments.worker_preload"])
+    ctx.set_forkserver_preload(["agents.worker_preload"])
     return ctx
 
 

@@ -1,6 +1,6 @@
 """C1 over its whole envelope: the basin of the paper's C1, its open choices, and C1-AW (issue 11).
 
-    python -m experiments.basin --out results/basin [--no-figures] [--no-suites]
+    python -m experiments.studies.basin --out results/basin [--no-figures] [--no-suites]
 
 writes DIR/basin.json, DIR/summary.txt (the figures below in one page) and PNG figures:
 - ``starts``: N_STARTS starts y0 spread over the bound interval at t = 0 with 5 % margins, on
@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 
 from agents.c1 import S_M3, S_N2, C1Params, c1_aw_params
+from agents.cli_args import OutPathError, check_out_dir
 from agents.controller import make_controller
 from agents.output_folder import OutputFolderError, claim_folder
 from agents.rollout import L_E, L_T, L_U, Trajectory, rollout
-from experiments.cli import OutPathError, check_out_dir
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import tracking_indices
 from hydro_env.reference import SineReference

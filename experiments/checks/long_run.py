@@ -1,6 +1,6 @@
 """A million steps of HydroServo-v0 under random actions, with the process memory sampled.
 
-    python -m experiments.long_run [--steps 1000000] [--scenario example3] [--seed 0] [--out FILE.json]
+    python -m experiments.checks.long_run [--steps 1000000] [--scenario example3] [--seed 0] [--out FILE.json]
 
 Prints the resident set size every tenth of the run: it must stay flat (no growth with steps).
 Episodes that end are reset with the next seed; actions are uniform in [-1.2, 1.2] (out-of-range
@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import hydro_env  # noqa: F401
-from experiments.cli import int_arg, out_file_arg, seed_arg
+from agents.cli_args import int_arg, out_file_arg, seed_arg
 from hydro_env.atomic import atomic_write_json
 
 

@@ -48,10 +48,9 @@ import gymnasium as gym
 import numpy as np
 from scipy.signal import butter, filtfilt
 
-from agents.controller import make_controller
-from agents.evaluation import episode_metrics
-from agents.residual import BASES  # the base controllers, one table: ILC corrects their reference
+from agents.controller import BASES, make_controller  # BASES: ILC corrects their reference
 from hydro_env.measurement import M_DDYD, M_DYD, M_F1, M_F2, M_YD
+from hydro_env.metrics import episode_metrics
 from hydro_env.scenario import Scenario
 from hydro_env.scenarios import make_scenario
 from hydro_env.validation import check_choice, check_fields, check_range
