@@ -171,8 +171,8 @@ def plot_violations(summary: dict[str, Any], path: Path) -> None:
         on = [sum(s["aggregate"][label + SUPERVISED].get("violations_where_base_holds", 0)
                   for label in groups[g] if label + SUPERVISED in s["aggregate"]) for g in names]
         x = np.arange(len(names))
-        ax.bar(x - 0.2, off, 0.4, label="without supervisor")
-        ax.bar(x + 0.2, on, 0.4, label="with supervisor")
+        for dx, counts, label in ((-0.2, off, "without supervisor"), (0.2, on, "with supervisor")):
+            ax.bar_label(ax.bar(x + dx, counts, 0.4, label=label), fontsize=6)
         ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
         ax.set_title(f"{suite} ({len(s['conditions'])} conditions)", fontsize=9)
         ax.grid(alpha=0.3, axis="y")
