@@ -187,3 +187,25 @@ def test_evaluate_cli_adversary_rows_with_the_supervisor(tmp_path: Path) -> None
             assert ("intervention_rate" in r) == supervised
             assert ("mean_correction" in summary["aggregate"][name]) == supervised
             assert not r["violated"]
+
+
+def test_evaluate_cli_supervises_an_agent(tmp_path: Path) -> None:
+    """``--agent RUN --supervisor``: the run's row is its supervised row, with the statistics; on the
+    suite's first condition (far from the bounds) its Az is the unsupervised one."""
+    pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
+    from experiments.evaluate import main
+
+    run = str(ROOT / "results" / "generalization" / "runs" / "SAC-residual-ref-on-loop" / "seed0")
+    rows = {}
+    for supervised in (False, True):
+        out = tmp_path / str(supervised)
+        argv = ["--suite", "envelope-v0", "--agent", run, "--limit", "1", "--no-figures", "--out", str(out)]
+        assert main(argv + (["--supervisor"] if supervised else [])) == 0
+        rows[supervised] = json.loads((out / "summary.json").read_text())
+    (plain,) = rows[False]["aggregate"]
+    (name,) = rows[True]["aggregate"]
+    assert name == plain + " (supervised)"
+    sup = rows[True]["conditions"][0]["results"][name]
+    assert sup["intervention_rate"] == 0.0
+    assert sup["Az"] == rows[False]["conditions"][0]["results"][plain]["Az"]
+    assert rows[True]["aggregate"][name]["mean_correction"] == 0.0
