@@ -562,5 +562,7 @@ def mpc_params(**kw: Any) -> MPCParams:
 
 
 def oracle_params(**kw: Any) -> MPCParams:
-    """The oracle's model is stiff (friction's tanh, the valve lag): 0.5 ms RK4 steps."""
-    return MPCParams(**{"substep": 5e-4, **kw})
+    """The oracle's model is stiff (friction's tanh, the valve lag): 0.5 ms RK4 steps. r_du = 1e-4:
+    the MPC's 1e-3 damps the chatter of its valve model's error, which the oracle does not have; at
+    1e-3 the oracle left the bounds on envelope-ood-v0/example3-ood/012 (docs/mpc.md)."""
+    return MPCParams(**{"substep": 5e-4, "r_du": 1e-4, **kw})
