@@ -54,6 +54,7 @@ nav:
       - SAC backends: backends.md
       - Generalisation: generalization.md
       - Generalisation variants: generalization-variants.md
+      - Safety supervisor: supervisor.md
   - Running:
       - Cluster: cluster.md
       - Speed: speed.md

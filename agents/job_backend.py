@@ -53,7 +53,7 @@ class Backend:
 
     def __post_init__(self) -> None:
         if self.name not in BACKENDS:
-            raise ValueError(f"backend = {self.name!r} is not one of {list(BACKENDS)}")
+            raise ValueError(f"name = {self.name!r}: the backend is one of {list(BACKENDS)}")
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
             raise ValueError(f"workers = {self.workers!r} must be an integer in [1, inf)")
         if isinstance(self.max_retries, bool) or not isinstance(self.max_retries, int) \

@@ -44,7 +44,7 @@ def evaluate_c1(job: dict[str, Any]) -> dict[str, Any]:
 
 
 @pytest.mark.parametrize("kw, match", [
-    ({"name": "dask"}, "backend = 'dask' is not one of"),
+    ({"name": "dask"}, "name = 'dask': the backend is one of"),
     ({"workers": 0}, r"workers = 0 must be an integer in \[1, inf\)"),
     ({"workers": True}, "workers = True"),
     ({"max_retries": -1}, "max_retries = -1"),

@@ -555,7 +555,8 @@ def test_the_studies_check_their_out_file_before_any_work(tmp_path, capsys, modu
     """A folder or a path under a file as --out: refused at parse time (the work never starts)."""
     import importlib
 
-    main = importlib.import_module(f"experiments.{module}").main
+    package = "checks" if module == "mutation" else "studies"
+    main = importlib.import_module(f"experiments.{package}.{module}").main
     a_file = tmp_path / "taken.json"
     a_file.write_text("{}")
     for out in (tmp_path, a_file / "r.json"):

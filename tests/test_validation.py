@@ -205,7 +205,8 @@ def _settings_classes() -> list[type]:
                 if inspect.isclass(cls) and dataclasses.is_dataclass(cls) and cls.__module__ == mod.__name__:
                     try:
                         cls()
-                    except TypeError:  # required fields: not a settings class with defaults
+                    except (TypeError, ValueError):  # required fields, or defaults that are no valid
+                        # instance (agents.evaluation.ResidualAgent needs a policy): not settings
                         continue
                     found.append(cls)
     return sorted(found, key=lambda c: c.__qualname__)

@@ -23,7 +23,7 @@ from hydro_env.atomic import atomic_write_text
 from hydro_env.env import HydroServoEnv
 
 ENV_ID = "HydroServo-v0"
-PAGE = Path(__file__).resolve().parent.parent / "docs" / "environment.md"
+PAGE = Path(__file__).resolve().parents[2] / "docs" / "environment.md"
 SECTIONS = ("Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End",
             "Arguments", "Version History")
 

@@ -40,7 +40,7 @@ from pathlib import Path
 from agents.cli_args import out_file_arg
 from hydro_env.atomic import atomic_write_text
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass(frozen=True)

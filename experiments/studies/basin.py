@@ -17,6 +17,8 @@ writes DIR/basin.json, DIR/summary.txt (the figures below in one page) and PNG f
 
 "Holds" at a start means: no violation, complete episode, and Az over the steady window within
 HOLD_FACTOR (2) times the Az of the same controller from y0 = 0. Deterministic: noise from seed 0.
+
+A finished study; its story is told in ``docs/c1-envelope.md``.
 """
 
 from __future__ import annotations

@@ -9,6 +9,8 @@ folder). The benchmark's ``ci95`` is the half-width of the t-interval over train
 seed-to-seed standard deviation is recovered exactly from it: s = ci95 sqrt(n) / t(0.975, n-1).
 The two benchmarks must share the budget (steps, seeds, evaluation seeds): otherwise the comparison
 is refused, naming what differs.
+
+A finished study; its story is told in ``docs/backends.md``.
 """
 
 from __future__ import annotations

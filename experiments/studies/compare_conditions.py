@@ -7,6 +7,8 @@ condition on the same suite (the same conditions and seeds in both summaries).
 For each training seed: the median Az of the group over the loop's, the share of conditions where
 the group's Az is below the loop's, the worst ratio; then the mean and range over seeds. Prints
 them, and with ``--out FILE`` writes them as JSON.
+
+A finished study; its story is told in ``docs/generalization.md``.
 """
 
 from __future__ import annotations

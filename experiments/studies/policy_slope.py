@@ -9,6 +9,8 @@ the first 3 s, the finite-difference slope da/dx of the policy in the field (a s
 the field, the rest of the observation as observed), and the actions' sizes. For a run with the
 error-history feature this says how much integral action the agent learned: the scripted loop of
 agents.integral_action has slope -k everywhere (k = 6 in results/integral-loop).
+
+A finished study; its story is told in ``docs/generalization.md``.
 """
 
 from __future__ import annotations

@@ -5,6 +5,8 @@ channel, for a few correction sizes and filter bandwidths (the probe behind the 
     python -m experiments.studies.probe_residual [--scenarios example3 mismatch] [--seed 0] [--out FILE.json]
 
 Prints, per setting, Az of the true error over the scenario's steady window and the episode's end.
+
+A finished study; its story is told in ``docs/learning.md``.
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ selected model's committed figures. Per training seed: the chosen step, the vali
 geometric-mean Az of both models, and on each suite the median Az relative to the base's median and
 the win rate against the base, for both. Then the mean over seeds and the per-seed difference, so
 the same training seeds are compared with themselves.
+
+A finished study; its story is told in ``docs/generalization.md``.
 """
 
 from __future__ import annotations

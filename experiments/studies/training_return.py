@@ -12,6 +12,8 @@ quantity SAC maximises, undiscounted) and the median Az over the steady window; 
 return minus the loop's, draw by draw. If the agent's return is above the loop's while its Az is
 worse, the objective is what differs from the suites' figure; if below, SAC did not find the better
 policy its objective holds.
+
+A finished study; its story is told in ``docs/generalization.md``.
 """
 
 from __future__ import annotations

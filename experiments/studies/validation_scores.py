@@ -15,6 +15,8 @@ differ between the groups, so a sweep reads as one table. Where the agent gains 
 geometric mean over seeds and draws of its Az over the zero action's, on the half of the draws the
 zero action tracks best (the easier half: its Az below its median) and on the other half. A
 setting chosen by these figures was chosen without looking at the suites.
+
+A finished study; its story is told in ``docs/generalization.md``.
 """
 
 from __future__ import annotations
