@@ -62,6 +62,7 @@ from agents.controller import REGISTRY
 from agents.evaluation import PolicyError, ResidualAgent, evaluate, policy_kind
 from agents.integral_action import IntegralLoop
 from agents.job_backend import Backend, run_jobs
+from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.suite_evaluation import scripted_action_cost, suite_conditions
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 
@@ -452,6 +453,10 @@ def plot_profiles(board: dict[str, Any], path: Path) -> str:
     return _save(fig, path)
 
 
+# what a leaderboard folder holds (a folder of an earlier version, without owner.json, is adopted)
+LEADERBOARD_ENTRIES = ("leaderboard.json", "leaderboard.md", "intervals.png", "profiles.png")
+
+
 def write_outputs(board: dict[str, Any], out: Path, meta: dict[str, Any], figures: bool = True) -> list[str]:
     board = {**board, "meta": meta}
     atomic_write_json(out / "leaderboard.json", board)
@@ -499,6 +504,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit", type=int, default=None, metavar="N", help="each suite's first N conditions")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="delete another job's or another --limit's output in --out first")
     ap.add_argument("--markdown-table", action="store_true",
                     help="print the README block (from --from, default the committed board, when nothing is "
                          "scored; else from the new board)")
@@ -522,6 +529,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         out = check_out_dir(a.out, option="--out", create=False)
+        # a board is one set of conditions (--limit); rows enter and leave it through --from/--only
+        owner = Owner("leaderboard", {"limit": a.limit})
+        check_folder(out, owner, overwrite=a.overwrite, legacy=LEADERBOARD_ENTRIES, adopt_legacy=True)
         rows_all = standard_rows()
         added = [user_row(*parse_add(s)) for s in a.add]
         names = [r["name"] for r in rows_all]
@@ -550,7 +560,7 @@ def main(argv: list[str] | None = None) -> int:
                 if keep and ids != want:
                     raise PolicyError(f"--from {str(src)!r} holds {len(ids)} conditions of {suite}, this run "
                                       f"scores {len(want)} (--limit {a.limit}): the rows would not compare")
-    except (OutPathError, PolicyError, ValueError, OSError) as e:
+    except (OutPathError, OutputFolderError, PolicyError, ValueError, OSError) as e:
         return fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
     todo = [*rows, *added]
     if not todo:
@@ -567,8 +577,13 @@ def main(argv: list[str] | None = None) -> int:
             "python": platform.python_version(), "workers": a.workers, "limit": a.limit,
             "load_average": [round(x, 2) for x in os.getloadavg()] if hasattr(os, "getloadavg") else None,
             "scored_now": [r["name"] for r in todo], "kept_from": None if src is None else str(src)}
-    out.mkdir(parents=True, exist_ok=True)
-    written = write_outputs(board, out, meta, figures=not a.no_figures)
+    try:
+        claim = claim_folder(out, owner.job, owner.identity, overwrite=a.overwrite,
+                             legacy=LEADERBOARD_ENTRIES, adopt_legacy=True)
+    except OutputFolderError as e:  # another process claimed it while this one scored
+        return fail(str(e))
+    with claim:
+        written = write_outputs(board, out, meta, figures=not a.no_figures)
     log(f"wrote {', '.join(written)} to {out} in {meta['wall_s']:.1f} s")
     if a.markdown_table:
         print(readme_table(board), end="")

@@ -132,3 +132,27 @@ def test_bad_input_is_one_line_exit_2_nothing_written(argv, what, tmp_path, caps
     err = capsys.readouterr().err
     assert what in err and err.count("\n") == 1 and err.startswith("leaderboard: error: ")
     assert not out.exists()
+
+
+def test_the_board_folder_belongs_to_one_board(tmp_path, capsys):
+    """Another job's folder, or a board of other conditions (--limit), is refused before any work and
+    left as it was; --overwrite replaces it; the same board's folder takes new rows (issue 29)."""
+    other = tmp_path / "evaluation"
+    other.mkdir()
+    (other / "owner.json").write_text(json.dumps({"job": "evaluate", "identity": {"suite": "envelope-v0"}}))
+    before = sorted(p.name for p in other.iterdir())
+    assert lb.main(["--only", "PID", "--limit", "1", "--no-figures", "--out", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert "another job's output" in err and err.count("\n") == 1
+    assert sorted(p.name for p in other.iterdir()) == before
+    board = tmp_path / "board"
+    assert lb.main(["--only", "PID", "--limit", "1", "--no-figures", "--out", str(board)]) == 0
+    assert json.loads((board / "owner.json").read_text())["job"] == "leaderboard"
+    assert lb.main(["--only", "PID", "--limit", "2", "--no-figures", "--out", str(board)]) == 2
+    assert "another leaderboard configuration" in capsys.readouterr().err
+    assert lb.main(["--only", "C1-AW", "--limit", "1", "--no-figures", "--out", str(board),
+                    "--from", str(board / "leaderboard.json")]) == 0
+    assert sorted(r["name"] for r in json.loads((board / "leaderboard.json").read_text())["rows"]) \
+        == ["C1-AW", "PID"]
+    assert lb.main(["--only", "PID", "--limit", "2", "--no-figures", "--out", str(other), "--overwrite"]) == 0
+    assert json.loads((other / "owner.json").read_text())["identity"] == {"limit": 2}
