@@ -139,7 +139,7 @@ def test_site_hook_serves_repository_files_and_leaves_broken_links_broken():
 
 
 # modules the docs already document while their issue builds them (issue 30); remove a name once it lands
-PENDING_MODULES = {"experiments.leaderboard"}
+PENDING_MODULES: set[str] = set()  # modules a page may cite before they land (none now)
 RUN_MODULE = re.compile(r"python\s+-m\s+((?:hydro_env|agents|experiments)[\w.]*)")
 
 
