@@ -1,4 +1,4 @@
-"""One figure helper for the experiments: draw, label, save atomically as PNG, close."""
+"""The figure helpers of the experiments: draw, label, save atomically as PNG, close."""
 
 from __future__ import annotations
 
@@ -31,6 +31,14 @@ def save_figure(path: Path, title: str, xlabel: str, ylabel: str, draw: Callable
         # place (a third of the paper reproduction's figure time)
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    return write_figure(fig, path)
+
+
+def write_figure(fig: Any, path: Path, dpi: int = 90) -> str:
+    """Write a drawn matplotlib figure to ``path`` as PNG, atomically (complete or absent), and close
+    it; returns the file's name."""
+    import matplotlib.pyplot as plt
+
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
     plt.close(fig)
     return path.name

@@ -14,21 +14,8 @@ threads (the kernels release the GIL); agents through their residual environment
 one job per run directory, dispatched through ``agents.job_backend`` (``--backend process``, the
 default, or ``ray``; the figures do not depend on it).
 
-Per condition and controller, over the scenario's steady window (2-10 s): Mz, Az, Sz, RMSE, mean |u|
-and the fraction of periods at the saturation (:func:`agents.evaluation.episode_metrics`), and
-
-- ``violated``: the bounds were left (the episode ended on its constraint);
-- ``failed``: violated, or a numerical failure, or the tracking was lost: Az above
-  ``FAIL_REFERENCE_FRACTION`` (a quarter) of the reference's peak |yd| over the window and above
-  ``FAIL_ERROR_SCALES`` (10) error scales (1 mm in Example 3). A wound-up C1 (Az 1e-2 m against a 1 cm
-  sine) fails; the PID's nominal 1.3e-3 m on Example 3's 1 cm sine does not.
-
-Aggregates over conditions: median, interquartile mean (mean of the middle 50 %) and mean of Az,
-``cvar10_Az`` = the mean Az of the worst 10 % of conditions (at least one), failure and violation
-rates. An episode that ends before the window is judged on what there is (and counts as failed).
-
-The definitions and the suite runner are library code (:mod:`agents.suite_evaluation`); this script
-adds the command line, the files and the figures.
+What a condition's result and the aggregates hold, and the suite runner, are library code
+(:mod:`agents.suite_evaluation`); this script adds the command line, the files and the figures.
 
 ``--adversary NAME`` (repeatable) adds that adversarial agent on C1-AW (:mod:`agents.adversaries`), one
 row per channel (``adversary:NAME/reference``, ``adversary:NAME/voltage``); ``--supervisor`` applies
@@ -55,6 +42,7 @@ import numpy as np
 from agents.adversaries import ADVERSARIES, add_rows, suite_rows
 from agents.evaluation import RunEvaluator
 from agents.evaluation import episode_metrics as episode_metrics
+from agents.figures import write_figure
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.suite_evaluation import (  # re-exported: other scripts and tests import them from here
     AGGREGATE_KEYS,
@@ -104,14 +92,6 @@ def evaluate_suite(suite: str, controllers: list[str], agents: list[str] = (), w
 
 
 # ----------------------------------------------------------------------------- outputs
-def _save(fig: Any, path: Path) -> str:
-    import matplotlib.pyplot as plt
-
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
-    plt.close(fig)
-    return path.name
-
-
 def plot_cdf(summary: dict[str, Any], path: Path) -> str:
     import matplotlib
 
@@ -129,7 +109,7 @@ def plot_cdf(summary: dict[str, Any], path: Path) -> str:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return write_figure(fig, path, dpi=90)
 
 
 def plot_maps(summary: dict[str, Any], path: Path) -> str | None:
@@ -173,7 +153,7 @@ def plot_maps(summary: dict[str, Any], path: Path) -> str | None:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc="best")
     fig.colorbar(sc, ax=axes.ravel().tolist(), label="Az (m), log scale")
-    return _save(fig, path)
+    return write_figure(fig, path, dpi=90)
 
 
 def write_outputs(summary: dict[str, Any], out: Path, meta: dict[str, Any], figures: bool = True

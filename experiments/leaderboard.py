@@ -60,11 +60,12 @@ from agents import statistics as st
 from agents.cli_args import OutPathError, check_out_dir
 from agents.controller import REGISTRY
 from agents.evaluation import PolicyError, ResidualAgent, evaluate, policy_kind
+from agents.figures import write_figure
 from agents.integral_action import IntegralLoop
 from agents.job_backend import Backend, run_jobs
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.suite_evaluation import scripted_action_cost, suite_conditions
-from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
+from hydro_env.atomic import atomic_write_json, atomic_write_text
 
 ROOT = Path(__file__).resolve().parent.parent
 SUITES = ("envelope-v0", "envelope-ood-v0")
@@ -392,14 +393,6 @@ def markdown(board: dict[str, Any], meta: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _save(fig: Any, path: Path) -> str:
-    import matplotlib.pyplot as plt
-
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=80, format="png"))
-    plt.close(fig)
-    return path.name
-
-
 def plot_intervals(board: dict[str, Any], path: Path) -> str:
     """rliable's interval plot: per suite and statistic, each row's point and 95 % interval."""
     import matplotlib
@@ -425,7 +418,7 @@ def plot_intervals(board: dict[str, Any], path: Path) -> str:
             ax.grid(alpha=0.3, axis="x")
             ax.set_title(f"{s}: {k.replace('_Az', '')} Az (m)", fontsize=9)
     fig.tight_layout()
-    return _save(fig, path)
+    return write_figure(fig, path, dpi=80)
 
 
 def plot_profiles(board: dict[str, Any], path: Path) -> str:
@@ -450,7 +443,7 @@ def plot_profiles(board: dict[str, Any], path: Path) -> str:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
     fig.tight_layout()
-    return _save(fig, path)
+    return write_figure(fig, path, dpi=80)
 
 
 # what a leaderboard folder holds (a folder of an earlier version, without owner.json, is adopted)
