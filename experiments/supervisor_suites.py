@@ -270,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
             "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}",
             "wall_s": time.perf_counter() - t0, "limit": args.limit,
             "supervisor": SupervisorConfig().__dict__}
+    if args.summarize and (out / "summary.json").is_file():  # the run's own command, machine and time
+        meta = {**json.loads((out / "summary.json").read_text())["meta"], "summarized_by": meta["command"]}
     summary = summarize(out, [n for n, _, _ in table], args.limit, meta)
     for suite, s in summary["suites"].items():
         for label, a in s["aggregate"].items():
