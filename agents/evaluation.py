@@ -23,7 +23,7 @@ from agents.policy import ScriptedPolicy
 from agents.residual import ResidualEnv
 from agents.rollout import L_E, L_T, L_U, rollout
 from agents.statistics import cvar, iqm
-from agents.supervisor import SupervisedEnv, SupervisorConfig, supervisor_config
+from agents.supervisor import STAT_KEYS, SupervisedEnv, SupervisorConfig, supervisor_config
 from hydro_env.core import STATUS_OK
 from hydro_env.metrics import INDEX_KEYS as INDEX_KEYS  # re-exported: the keys are defined there
 from hydro_env.metrics import (
@@ -316,6 +316,13 @@ class ResidualAgent:
             raise PolicyError(f"ResidualAgent.make_policy = {self.make_policy!r} is not callable")
 
 
+def _supervisor_means(results: list[dict[str, Any]]) -> dict[str, float]:
+    """A supervised row's mean supervisor figures over its conditions (none for another row)."""
+    if not results or STAT_KEYS[0] not in results[0]:
+        return {}
+    return {k: float(np.mean([r[k] for r in results])) for k in STAT_KEYS}
+
+
 class _Timed:
     """``act`` with the wall time [ns] of each call recorded."""
 
@@ -496,7 +503,8 @@ def _default_name(policy: Any, kind: str) -> str:
 
 def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None, limit: int | None = None,
              observation: str = "full", time_actions: bool = True,
-             progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+             progress: Callable[[int, int], None] | None = None,
+             supervisor: bool | SupervisorConfig = False) -> dict[str, Any]:
     """Score ``policy`` on every condition of ``suite`` (its first ``limit``), one episode each with the
     condition's seed, judged as the suite summaries are (:func:`suite_result`, :func:`aggregate`).
 
@@ -509,6 +517,10 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
     policy's): ``{"suite", "conditions": [{"id", "scenario", "results": {name: ...}}], "aggregate":
     {name: ...}}`` plus ``"action_cost"`` (median and p99 µs of its calls, when ``time_actions`` and
     the policy runs from Python; a scripted controller's compiled loop is not timed here).
+
+    ``supervisor`` (True, or a :class:`agents.supervisor.SupervisorConfig`): a run folder's agent acts
+    under the safety supervisor; each result and the aggregate then add the supervisor's figures
+    (:data:`agents.supervisor.STAT_KEYS`: ``intervention_rate``, ``mean_correction``, ...).
 
     A wrong-shaped or non-finite action, a model for another observation layout, an unknown suite or
     a policy of none of these kinds raise :class:`PolicyError` with a one-line message.
@@ -523,6 +535,8 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise PolicyError(f"limit = {limit!r} must be an integer in [1, inf) or None")
     kind = policy_kind(policy)
+    if supervisor is not False and kind != "run":
+        raise PolicyError(f"supervisor: supervises a run folder's agent, not a {kind} policy")
     label = _default_name(policy, kind) if name is None else name
     scenarios, conditions = load(suite)[:limit], load_data(suite)["conditions"][:limit]
     timers: list[_Timed] = []
@@ -540,10 +554,11 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
             if progress is not None:
                 progress(i + 1, len(scenarios))
     elif kind == "run":
-        run = RunEvaluator(os.fspath(policy))
+        run = RunEvaluator(os.fspath(policy), supervisor=supervisor)
         run.act = timed(run.act)
         for i, (sc, c) in enumerate(zip(scenarios, conditions)):
-            results.append(condition_result(run.evaluate(sc, [int(c["seed"])])[0], sc))
+            (m,) = run.evaluate(sc, [int(c["seed"])])
+            results.append({**condition_result(m, sc), **{k: m[k] for k in STAT_KEYS if k in m}})
             if progress is not None:
                 progress(i + 1, len(scenarios))
     elif kind == "residual":
@@ -586,5 +601,5 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
     return {"suite": suite,
             "conditions": [{"id": c["id"], "scenario": scenario_record(sc, c), "results": {label: r}}
                            for sc, c, r in zip(scenarios, conditions, results)],
-            "aggregate": {label: aggregate(results)},
+            "aggregate": {label: {**aggregate(results), **_supervisor_means(results)}},
             "action_cost": action_cost_us(ns) if ns else None}

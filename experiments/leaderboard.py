@@ -78,6 +78,7 @@ RANK_ON = "iqm_Az"
 INTERVAL_STATS = {"median_Az": "median", "iqm_Az": "iqm", "mean_Az": "mean", "cvar10_Az": "cvar10"}
 SCRIPTED_KINDS = ("scripted", "loop")  # deployable rows that need no training
 SCHEMA = 1
+SUPERVISED = " (supervised)"  # the suffix of a learned row run under the safety supervisor
 
 
 def log(msg: str) -> None:
@@ -106,6 +107,8 @@ def learned_rows() -> list[dict[str, Any]]:
         dirs = [str((BENCHMARK / r).relative_to(ROOT)) for r in runs]
         rows.append({"name": group, "kind": "learned", "spec": str(BENCHMARK.relative_to(ROOT)),
                      "runs": dirs, "training": training_cost(dirs)})
+    # the same agents under the safety supervisor (agents.supervisor, its default settings)
+    rows += [{**r, "name": f"{r['name']}{SUPERVISED}", "supervised": True} for r in list(rows)]
     return rows
 
 
@@ -162,15 +165,18 @@ def score_job(job: dict[str, Any]) -> dict[str, Any]:
     cost; the wall time."""
     t0 = time.perf_counter()
     scripted = job["kind"] in ("scripted", "oracle") or (job["kind"] == "user" and job["spec"] in REGISTRY)
-    s = evaluate(_policy(job), job["suite"], name=job["row"], limit=job["limit"], time_actions=not scripted)
+    s = evaluate(_policy(job), job["suite"], name=job["row"], limit=job["limit"], time_actions=not scripted,
+                 supervisor=bool(job.get("supervised")))
     res = [c["results"][job["row"]] for c in s["conditions"]]
+    supervision = {} if not job.get("supervised") else {
+        "intervention_rate": [float(r["intervention_rate"]) for r in res]}
     cost = s["action_cost"]
     if scripted:
         scs, conds = suite_conditions(job["suite"], 1)
         cost = scripted_action_cost(job["spec"], scs[0], int(conds[0]["seed"]))
     return {"Az": [float(r["Az"]) for r in res], "failed": [int(r["failed"]) for r in res],
             "violated": [int(r["violated"]) for r in res], "ids": [c["id"] for c in s["conditions"]],
-            "action_cost": cost, "wall_s": time.perf_counter() - t0}
+            "action_cost": cost, "wall_s": time.perf_counter() - t0, **supervision}
 
 
 def jobs_for(rows: list[dict[str, Any]], limit: int | None) -> list[dict[str, Any]]:
@@ -181,7 +187,7 @@ def jobs_for(rows: list[dict[str, Any]], limit: int | None) -> list[dict[str, An
             for i, run_dir in enumerate(runs):
                 jobs.append({"row": row["name"], "kind": row["kind"], "spec": row["spec"],
                              "loop": row.get("loop"), "run_dir": run_dir, "run": i, "suite": suite,
-                             "limit": limit})
+                             "limit": limit, "supervised": bool(row.get("supervised"))})
     # the learned runs (the longest) first, so that the two workers end together
     return sorted(jobs, key=lambda j: j["kind"] != "learned")
 
@@ -212,7 +218,9 @@ def score_rows(rows: list[dict[str, Any]], limit: int | None, workers: int) -> d
             scores[name][suite] = {
                 "ids": runs[0]["ids"], "Az": [r["Az"] for r in runs], "failed": [r["failed"] for r in runs],
                 "violated": [r["violated"] for r in runs],
-                "action_cost": _combine_costs([r["action_cost"] for r in runs])}
+                "action_cost": _combine_costs([r["action_cost"] for r in runs]),
+                **({"intervention_rate": [r["intervention_rate"] for r in runs]}
+                   if "intervention_rate" in runs[0] else {})}
     return scores
 
 
@@ -239,7 +247,10 @@ def suite_stats(rows: list[dict[str, Any]], suite: str, cfg: dict[str, Any]) -> 
         r.setdefault("stats", {})[suite] = {
             **{k: _interval(az[r["name"]], s, cfg) for k, s in INTERVAL_STATS.items()},
             "failure_rate": float(np.mean(sc["failed"])), "violation_rate": float(np.mean(sc["violated"])),
-            "conditions": len(sc["ids"]), "runs": len(sc["Az"])}
+            "conditions": len(sc["ids"]), "runs": len(sc["Az"]),
+            # the fraction of agent steps the supervisor changed, over runs and conditions
+            "intervention_rate": (float(np.mean(sc["intervention_rate"])) if "intervention_rate" in sc
+                                  else None)}
     deployable = [r for r in have if r["kind"] in SCRIPTED_KINDS]
     best = min(deployable, key=lambda r: (r["stats"][suite][RANK_ON]["value"], r["name"]), default=None)
     ref = az.get(REFERENCE)
@@ -318,7 +329,8 @@ def _kind(r: dict[str, Any]) -> str:
 def suite_table(board: dict[str, Any], suite: str) -> list[str]:
     lines = ["| rank | row | kind | median Az (m) | IQM Az (m) | mean Az (m) | CVaR10 Az (m) | "
              "failure rate | violation rate | win rate vs C1-AW | win rate vs best scripted | "
-             "P(improvement) over C1-AW | µs per action, median (p99) |", "|---" * 13 + "|"]
+             "P(improvement) over C1-AW | µs per action, median (p99) | supervisor intervention rate |",
+             "|---" * 14 + "|"]
     for r in board["rows"]:
         s = r.get("stats", {}).get(suite)
         if s is None:
@@ -329,7 +341,8 @@ def suite_table(board: dict[str, Any], suite: str) -> list[str]:
                      f"{s['failure_rate']:.3f} | "
                      f"{s['violation_rate']:.3f} | {_g(s['win_rate_vs_reference'], '.3f')} | "
                      f"{_g(s['win_rate_vs_best_scripted'], '.3f')} | "
-                     f"{_ci(s['p_improvement_vs_reference'], '.3f')} | {_cost(cost)} |")
+                     f"{_ci(s['p_improvement_vs_reference'], '.3f')} | {_cost(cost)} | "
+                     f"{_g(s.get('intervention_rate'), '.4f')} |")
     return lines
 
 

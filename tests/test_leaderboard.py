@@ -156,3 +156,25 @@ def test_the_board_folder_belongs_to_one_board(tmp_path, capsys):
         == ["C1-AW", "PID"]
     assert lb.main(["--only", "PID", "--limit", "2", "--no-figures", "--out", str(other), "--overwrite"]) == 0
     assert json.loads((other / "owner.json").read_text())["identity"] == {"limit": 2}
+
+
+def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path):
+    """Every learned group has its supervised row (issue 32); it scores the same runs through
+    RunEvaluator(supervisor=True) and reports the supervisor's intervention rate."""
+    from agents.evaluation import RunEvaluator
+
+    names = [r["name"] for r in lb.standard_rows()]
+    learned = [r["name"] for r in lb.learned_rows() if not r.get("supervised")]
+    assert learned and all(f"{n}{lb.SUPERVISED}" in names for n in learned)
+    name = f"SAC{lb.SUPERVISED}"
+    out = tmp_path / "board"
+    assert lb.main(["--only", f"SAC,{name}", "--limit", "1", "--no-figures", "--out", str(out)]) == 0
+    board = json.loads((out / "leaderboard.json").read_text())
+    row, plain = _row(board, name), _row(board, "SAC")
+    for suite in lb.SUITES:
+        rate = row["stats"][suite]["intervention_rate"]
+        assert 0.0 <= rate <= 1.0 and plain["stats"][suite]["intervention_rate"] is None
+        sc, c = load(suite)[0], load_data(suite)["conditions"][0]
+        (m,) = RunEvaluator(ROOT / row["runs"][0], supervisor=True).evaluate(sc, [int(c["seed"])])
+        assert row["scores"][suite]["Az"][0] == [m["Az"]]
+        assert row["scores"][suite]["intervention_rate"][0] == [m["intervention_rate"]]
