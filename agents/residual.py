@@ -208,6 +208,27 @@ class ResidualEnv(gym.Wrapper):
         # +-u_max for the step instead, on any channel, the controller beside it (None: as above)
         self.fallback: tuple[float, ScriptedController, float] | None = None
 
+    # read-only views of the state, the seam the safety supervisor (agents.supervisor) predicts from
+    @property
+    def error_mean(self) -> float:
+        """The error-history feature m (the leaky mean of the log-error) as the agent saw it last."""
+        return self._error_mean
+
+    @property
+    def block_settings(self) -> np.ndarray:
+        """The settings array of :func:`residual_block` this env runs with."""
+        return self._block_settings
+
+    @property
+    def correction_state(self) -> np.ndarray:
+        """The reference correction's filter state (d, its rate) that :func:`residual_block` advances."""
+        return self._d
+
+    @property
+    def last_base_command(self) -> float:
+        """The base controller's command [V] of the last control period (before the residual)."""
+        return float(self._scratch[0])
+
     @property
     def observation_fields(self) -> tuple[str, ...]:
         """The names of the observation's slots: the env's, then :data:`EXTRA_FIELDS` (and
@@ -278,7 +299,7 @@ class ResidualEnv(gym.Wrapper):
             code, settings = 3, (float(b), *settings[1:])
             if brake != 0.0:
                 applied = float(brake)
-        status, n, rsum, u, u_req = _residual_block(
+        status, n, rsum, u, u_req = residual_block(
             code, applied, self.hold, k0, c.model_args, c.episode_args,
             self._sim_args, normals,
             (ctrl.params, ctrl.state, ctrl.nominal, ctrl.held), settings,
@@ -322,8 +343,8 @@ def _extend_observation(base, u_base, u_scale, no_base, prev_a, d, ref_amp, ref_
 
 
 @njit
-def _residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, normals, c1_args, settings,
-                    dstate, scratch, trace, reward_steps):
+def residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, normals, c1_args, settings,
+                   dstate, scratch, trace, reward_steps):
     """Advance ``hold`` control periods of C1 + residual on the env's arrays, in one compiled call.
 
     From step index k0, on ``tuple()`` of the env's KernelModel, EpisodeSpec and SimArrays (``env.sim``), with
@@ -422,7 +443,7 @@ class _Shadow:
         if self.trace.shape[0] < n:
             self.trace = np.zeros((n, 4))
         c, ctrl = self.env.core, self.controller
-        status, _, rsum, _, _ = _residual_block(
+        status, _, rsum, _, _ = residual_block(
             self.channel, 0.0, n, k0, c.model_args, c.episode_args, self.sim_args, normals,
             (ctrl.params, ctrl.state, ctrl.nominal, ctrl.held), settings, self.d, self.scratch, self.trace,
             reward_steps)

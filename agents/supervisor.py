@@ -36,7 +36,7 @@ import numpy as np
 from agents.controller import ScriptedController, make_controller
 from agents.hyperparams import check_int
 from agents.integral_action import integral_action
-from agents.residual import CHANNEL_CODE, ResidualEnv, _residual_block
+from agents.residual import CHANNEL_CODE, ResidualEnv, residual_block
 from hydro_env.core import N_NORMALS, N_OUT, O_MARGIN, STATUS_OK
 from hydro_env.disturbance import Disturbance
 from hydro_env.dynamics import WORK_SHAPE
@@ -47,7 +47,7 @@ from hydro_env.saturation import clip_unit
 from hydro_env.validation import check_fields, check_range
 
 FALLBACK_CONTROLLER = "C1-AW"  # pure SAC's fallback (the residual channels fall back on their own base)
-CHANNEL_BLEND = 3  # agents.residual._residual_block's channel: pure SAC blended with the fallback's command
+CHANNEL_BLEND = 3  # agents.residual.residual_block's channel: pure SAC blended with the fallback's command
 # per-episode statistics of :meth:`SupervisedEnv.episode_stats`, and what a supervised suite row carries
 STAT_KEYS = ("intervention_rate", "brake_rate", "mean_correction", "step_cost_us", "step_cost_median_us")
 
@@ -133,7 +133,7 @@ def _predicted_margin(code_first, a_first, b_first, code, a_fb, hold, horizon, k
             c, a, b = code, a_fb, 1.0
         if c != CHANNEL_BLEND:
             b = settings[0]
-        status, _, _, _, _ = _residual_block(c, a, 1, k, model_args, episode_args, pred, normals,
+        status, _, _, _, _ = residual_block(c, a, 1, k, model_args, episode_args, pred, normals,
                                              (cparams, cstate, nominal, held), (b, ref_amp, w, frac), dstate,
                                              scratch, trace, (0, 0))
         m = pred[4][O_MARGIN]
@@ -291,11 +291,11 @@ class Supervisor:
         authority, loop = 1.0, 0.0
         if env.integral_prior_gain > 0.0:  # as ResidualEnv.step computes the loop's part
             authority = env.residual_authority
-            m = float(np.float32(env._error_mean))
+            m = float(np.float32(env.error_mean))
             loop = float(np.float32(integral_action(env.integral_prior_gain, m)))
         ctx = (self._model_args, base.core.episode_args, self._pred, meas, ctrl.params, ctrl.state,
-               ctrl.nominal, ctrl.held, env._block_settings, env._d, self._cstate, self._held, self._dstate,
-               self._normals, self._scratch, self._trace)
+               ctrl.nominal, ctrl.held, env.block_settings, env.correction_state, self._cstate, self._held,
+               self._dstate, self._normals, self._scratch, self._trace)
         b = _supervise(self.code, a, authority, loop, env.hold, self._horizon, base.step_index, u_last,
                        self._gate, self._margin, self.config.bisection_steps, ctx, self._out)
         return float(b), float(self._out[2]), float(self._out[0]), int(self._out[1])
@@ -347,7 +347,7 @@ class SupervisedEnv(gym.Wrapper):
         if brake != 0.0:
             correction = 1.0
         elif self.supervisor.fallback is not None and b > 0.0:  # pure SAC: blended with C1-AW's command
-            a_fb = clip_unit(float(self.residual._scratch[0]) / self.residual.base_env.core.u_max)
+            a_fb = clip_unit(self.residual.last_base_command / self.residual.base_env.core.u_max)
             correction = b * abs(a - a_fb) if math.isfinite(a) else 1.0
         elif b > 0.0:
             new = (1.0 - b) * a if math.isfinite(a) else 0.0

@@ -76,7 +76,7 @@ BD_OFFSET, BD_AMPLITUDE, BD_OMEGA, BD_PHASE = (SINE_FIELDS.index(n) for n in ("o
 BO_F1, BO_DF1, BO_F2, BO_DF2 = range(4)
 
 
-def _check_bounds_inside(bounds: OutputBounds, stroke: float) -> None:
+def check_bounds_inside(bounds: OutputBounds, stroke: float) -> None:
     check_nonnegative("stroke", stroke)
     if bounds.max_extent > stroke:
         raise ValueError(f"output bounds reach {bounds.max_extent} m, outside the allowed range "

@@ -13,7 +13,7 @@ import functools
 import math
 from dataclasses import dataclass, field
 
-from hydro_env.bounds import OutputBounds, SineBound, _check_bounds_inside
+from hydro_env.bounds import OutputBounds, SineBound, check_bounds_inside
 from hydro_env.disturbance import Disturbance
 from hydro_env.noise import SensorNoise
 from hydro_env.params import Mismatch, PlantParams
@@ -84,7 +84,7 @@ class Scenario:
         check_range("steady_window[1]", t1, t0, self.duration, low_open=True)
         set_("steady_window", (t0, t1))
         true_plant = self.true_plant
-        _check_bounds_inside(self.bounds, true_plant.stroke)
+        check_bounds_inside(self.bounds, true_plant.stroke)
         # a reference outside the bounds is an infeasible task: refuse it before any episode
         check_reference_inside(self.reference, self.bounds, self.duration)
         f1, _, f2, _ = self.bounds(0.0)
