@@ -550,6 +550,7 @@ def test_hold_folder_locks_another_jobs_folder_without_claiming_it(tmp_path):
 
 
 @pytest.mark.parametrize("module, argv", [("mutation", ["--check"]), ("policy_slope", ["--run", "x"]),
+                                          ("compare_conditions", ["--learned", "x", "--group", "g"]),
                                           ("training_return", ["--runs", "x"])])
 def test_the_studies_check_their_out_file_before_any_work(tmp_path, capsys, module, argv):
     """A folder or a path under a file as --out: refused at parse time (the work never starts)."""

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.cli_args import out_file_arg
 from hydro_env.atomic import atomic_write_json
 
 LOOP = "C1-AW + integral loop"
@@ -52,11 +53,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--group", required=True, help="its learned group")
     ap.add_argument("--loop", type=Path, default=Path("results/integral-loop"))
     ap.add_argument("--suite", default="envelope-v0")
-    ap.add_argument("--out", type=Path, default=None)
+    # checked at parse time, before any work (agents.cli_args): a folder, or a path under a file, is refused
+    ap.add_argument("--out", type=out_file_arg, default=None, help="the JSON file to write")
     a = ap.parse_args(argv)
-    if a.out is not None and a.out.is_dir():
-        ap.error(f"--out = {str(a.out)!r} is a folder; give the JSON file to write, e.g. "
-                 f"{str(a.out / ('against_loop_' + a.suite + '.json'))!r}")
     try:
         r = compare(a.learned, a.group, a.loop, a.suite)
     except (FileNotFoundError, KeyError, ValueError) as e:
