@@ -115,6 +115,10 @@ def _group(item) -> str:
     return (mark.args[0] if mark.args else mark.kwargs["name"]) if mark else item.nodeid
 
 
+# the estimated cost [s, idle 2-core machine] from which a work unit counts as an integration test
+INTEGRATION_S = 5.0
+
+
 def pytest_collection_modifyitems(config, items):
     """Each test that reads a shared run joins that run's xdist group (one worker per group under
     ``--dist loadgroup``; without xdist the marker does nothing). Then the work units (a group, or a
@@ -131,6 +135,9 @@ def pytest_collection_modifyitems(config, items):
         cost[_group(item)] = cost.get(_group(item), 0.0) + (float(mark.args[0]) if mark else 0.0)
     for name, seconds in SHARED_RUNS.items():
         cost[name] += seconds
+    for item in items:  # a unit of 5 s or more is an end-to-end run: -m "not integration" leaves it out
+        if cost[_group(item)] >= INTEGRATION_S:
+            item.add_marker(pytest.mark.integration)
     items.sort(key=lambda item: -cost[_group(item)])  # stable: equal costs keep their order
 
 

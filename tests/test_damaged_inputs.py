@@ -206,6 +206,7 @@ def test_config_json_names_each_observation_field_once_and_old_runs_keep_their_i
     check_compatible(cfg, env)  # today's env has today's names
 
 
+@pytest.mark.costly(6)
 def test_the_stale_temporary_notice_is_one_line(tmp_path):
     """Item 11: the notice is printed once, on one line (not the warning and its source line); the
     CLI in a process of its own, so that pytest's warning capture does not hide what a user sees."""

@@ -96,6 +96,7 @@ def test_an_sb3_model_and_its_zip_score_alike(tmp_path):
     assert a["conditions"] == b["conditions"] and np.isfinite(_az(a, "m")[0])
 
 
+@pytest.mark.costly(6)
 def test_a_model_for_another_observation_layout_is_refused(tmp_path):
     model = _tiny_sac("deployable")
     with pytest.raises(PolicyError) as e:

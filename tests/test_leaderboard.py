@@ -134,6 +134,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(argv, what, tmp_path, caps
     assert not out.exists()
 
 
+@pytest.mark.costly(6)
 def test_the_board_folder_belongs_to_one_board(tmp_path, capsys):
     """Another job's folder, or a board of other conditions (--limit), is refused before any work and
     left as it was; --overwrite replaces it; the same board's folder takes new rows (issue 29)."""
@@ -158,6 +159,7 @@ def test_the_board_folder_belongs_to_one_board(tmp_path, capsys):
     assert json.loads((other / "owner.json").read_text())["identity"] == {"limit": 2}
 
 
+@pytest.mark.costly(15)
 def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path):
     """Every learned group has its supervised row (issue 32); it scores the same runs through
     RunEvaluator(supervisor=True) and reports the supervisor's intervention rate."""

@@ -58,6 +58,7 @@ def _claim_in_subprocess(folder: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=120)
 
 
+@pytest.mark.costly(8)
 def test_a_second_process_is_refused_with_the_holders_pid_and_a_killed_holder_leaves_no_stale_lock(tmp_path):
     d = tmp_path / "out"
     holder = _start_holder(d)
@@ -244,6 +245,7 @@ def _wait_until_held(out: Path, proc: subprocess.Popen) -> None:
         time.sleep(0.1)
 
 
+@pytest.mark.costly(20)
 def test_two_resumes_of_one_run_at_once_the_second_is_refused_and_a_killed_run_resumes(tmp_path):
     """Issue 29 defect 2: both exited 0 and monitor.csv held every episode after the checkpoint twice."""
     from experiments import train as train_cli
@@ -267,6 +269,7 @@ def test_two_resumes_of_one_run_at_once_the_second_is_refused_and_a_killed_run_r
     assert len(rows) == 3 and sum(int(r.split(",")[1]) for r in rows) == 300  # 100-step episodes, once each
 
 
+@pytest.mark.costly(8)
 def test_two_fresh_runs_into_one_folder_at_once_one_is_refused_with_the_others_pid(tmp_path):
     d = tmp_path / "run"
     procs = [_train_process(d, "--timesteps", "1000000", "--checkpoint-every", "0") for _ in range(2)]
@@ -377,6 +380,7 @@ TUNE = ["--scenario", "example3", "--trials", "1", "--evaluations", "1", "--eval
         "--startup-trials", "1", "--quick"]
 
 
+@pytest.mark.costly(12)
 def test_tune_refuses_another_agents_or_budgets_study_in_its_out_or_storage(tmp_path, capsys):
     """Issue 29 defect 4: another agent's study overwrote best_hyperparams.json; another --timesteps
     extended the study (trials of 200 and 300 steps in one)."""

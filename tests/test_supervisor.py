@@ -54,6 +54,7 @@ def test_safe_actions_pass_bit_for_bit(channel: str) -> None:
     assert all(i["supervisor_correction"] == 0.0 for i in sup[2])
 
 
+@pytest.mark.costly(9)
 def test_unsafe_action_is_replaced_and_the_bounds_hold() -> None:
     """Pure SAC pushing at +-10 V toward the nearer bound leaves the bounds alone; supervised, the
     supervisor intervenes (blends toward C1-AW, brakes) and the episode stays inside."""
@@ -95,6 +96,7 @@ def test_a_residual_action_is_blended_toward_zero_when_unsafe() -> None:
     assert blended > 0
 
 
+@pytest.mark.costly(8)
 def test_never_a_non_finite_action() -> None:
     """A NaN measurement or a NaN agent action gives the fallback, and the episode goes on finitely."""
     env = SupervisedEnv(adversary_env("none", "example3"))
@@ -189,6 +191,7 @@ def test_evaluate_cli_adversary_rows_with_the_supervisor(tmp_path: Path) -> None
             assert not r["violated"]
 
 
+@pytest.mark.costly(5)
 def test_evaluate_cli_supervises_an_agent(tmp_path: Path) -> None:
     """``--agent RUN --supervisor``: the run's row is its supervised row, with the statistics; on the
     suite's first condition (far from the bounds) its Az is the unsupervised one."""
