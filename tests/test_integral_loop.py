@@ -154,7 +154,7 @@ def test_compare_conditions_refuses_a_folder_as_its_output(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["--learned", "results/generalization-error-mean", "--group", "g", "--out", str(tmp_path)])
     assert info.value.code == 2
-    assert "is a folder; give the JSON file to write" in capsys.readouterr().err
+    assert "argument --out: " in (err := capsys.readouterr().err) and "is an existing directory" in err
 
 
 def test_training_return_of_a_run_by_hand(tmp_path):
