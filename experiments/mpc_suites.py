@@ -12,7 +12,9 @@ mismatch_valve with evaluation seeds 10000-10004.
 
 Writes ``OUT/summary.json`` (per condition and controller, the aggregates, the solve-time figures per
 suite, the wall time) and ``OUT/summary.md``; per-episode results are kept in ``--cache`` (default
-``/tmp/hydroservo-mpc-suites``) so that an interrupted run resumes.
+``OUT/episodes``) so that an interrupted run resumes. ``OUT`` belongs to this job (``owner.json``,
+agents.output_folder): another job's folder is refused unless ``--overwrite``, and it is locked
+while written.
 
     python -m experiments.mpc_suites --sensitivity --out results/mpc
 
@@ -36,6 +38,7 @@ import numpy as np
 from agents.controller import make_controller
 from agents.evaluation import AGGREGATE_KEYS, aggregate, episode_metrics, suite_result
 from agents.job_backend import Backend, add_backend_arguments, backend_from_args, run_jobs
+from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.rollout import L_E, L_T, L_U, rollout
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.scenarios import make_scenario
@@ -184,6 +187,10 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+JOB = "mpc_suites"
+ENTRIES = ("summary.json", "summary.md", "sensitivity.json", "sensitivity.md", "episodes")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True)
@@ -191,10 +198,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller", action="append", default=None)
     ap.add_argument("--fixed", action="store_true", help="also the fixed trajectories, seeds 10000-10004")
     ap.add_argument("--limit", type=int, default=None, help="the first N conditions of each suite")
-    ap.add_argument("--cache", default="/tmp/hydroservo-mpc-suites")
+    ap.add_argument("--cache", default=None, help="per-episode results (default OUT/episodes)")
+    ap.add_argument("--overwrite", action="store_true", help="delete another job's output in --out first")
     ap.add_argument("--sensitivity", action="store_true", help="the design battery instead of the suites")
     add_backend_arguments(ap)
     a = ap.parse_args(argv)
+    try:  # the folder is this job's (both modes write it), checked before any work
+        check_folder(a.out, Owner(JOB, {}), overwrite=a.overwrite, legacy=ENTRIES, adopt_legacy=True)
+    except OutputFolderError as e:
+        ap.exit(2, f"{ap.prog}: error: {e}\n")
+    with claim_folder(a.out, JOB, {}, overwrite=a.overwrite, legacy=ENTRIES, adopt_legacy=True):
+        return _main(a, argv)
+
+
+def _main(a: argparse.Namespace, argv: list[str] | None) -> int:
     if a.sensitivity:
         sensitivity(Path(a.out), backend_from_args(a))
         return 0
@@ -204,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         make_controller(c, "example3")  # an unknown name is refused before any job
     backend: Backend = backend_from_args(a)
     jobs = _jobs(suites, controllers, a.fixed, a.limit)
-    cache = Path(a.cache)
+    cache = Path(a.out) / "episodes" if a.cache is None else Path(a.cache)
     t0 = time.perf_counter()
     done = [0]
 

@@ -240,3 +240,27 @@ def test_a_command_beyond_u_limit_is_clipped_to_it(name, meas0):
         m[M_T] = meas0[M_T] + k * 1e-3
         u = c(m)
         assert -1e-3 <= u < -0.999e-3, (k, u)
+
+
+@pytest.mark.costly(6)
+def test_the_suites_job_owns_its_folder_and_keeps_its_episodes_there(tmp_path, capsys):
+    """experiments.mpc_suites on one condition: summary, owner.json and the per-episode cache inside
+    --out; another job's folder is refused before any work and left as it was."""
+    import json
+
+    from experiments import mpc_suites
+
+    out = tmp_path / "mpc"
+    assert mpc_suites.main(["--out", str(out), "--controller", "MPC", "--suite", "envelope-v0",
+                            "--limit", "1", "--workers", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["groups"]["envelope-v0"]["aggregate"]["MPC"]["violation_rate"] == 0.0
+    assert json.loads((out / "owner.json").read_text())["job"] == "mpc_suites"
+    assert len(list((out / "episodes" / "MPC").iterdir())) == 1
+    other = tmp_path / "evaluation"
+    other.mkdir()
+    (other / "owner.json").write_text(json.dumps({"job": "evaluate", "identity": {}}))
+    with pytest.raises(SystemExit) as e:
+        mpc_suites.main(["--out", str(other), "--controller", "MPC", "--limit", "1"])
+    assert e.value.code == 2 and "another job's output" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["owner.json"]
