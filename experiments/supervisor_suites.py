@@ -11,6 +11,9 @@ twice, without and with the supervisor (default settings). One episode per condi
 the condition's seed, as experiments.evaluate does. Each (row, suite) is one job whose result is
 written atomically to ``OUT/rows/`` as it finishes, so a rerun resumes; ``OUT/summary.json`` and
 ``OUT/summary.md`` are rebuilt from the rows at the end (``--summarize``: from the rows alone).
+``OUT`` belongs to one configuration of this job (``owner.json``: ``--limit``, ``--skip-runs``,
+``--runs-root``; agents.output_folder), so a resume never mixes rows of another; it is locked while
+written, and another job's or configuration's folder is refused unless ``--overwrite``.
 """
 
 from __future__ import annotations
@@ -28,7 +31,9 @@ from typing import Any
 import numpy as np
 
 from agents.adversaries import ADVERSARIES, ADVERSARY_CHANNELS, adversary_env, make_adversary
+from agents.cli_args import out_dir_arg
 from agents.evaluation import RunEvaluator, condition_result, evaluate_policy, scripted_result
+from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.supervisor import STAT_KEYS, SupervisedEnv, SupervisorConfig
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 from hydro_env.suites import load, load_data
@@ -234,8 +239,6 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from agents.cli_args import out_dir_arg
-
     p = argparse.ArgumentParser(prog="python -m experiments.supervisor_suites",
                                 description=__doc__.split("\n")[0])
     p.add_argument("--out", required=True, type=out_dir_arg)
@@ -244,12 +247,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--skip-runs", action="store_true", help="the adversaries only")
     p.add_argument("--runs-root", type=Path, default=Path("results/generalization/runs"))
     p.add_argument("--summarize", action="store_true", help="rebuild the summary from the row files")
+    p.add_argument("--overwrite", action="store_true", help="delete another job's or configuration's output")
     args = p.parse_args(argv)
     if args.limit is not None and args.limit < 1:
         p.error(f"--limit {args.limit} is outside the allowed range [1, inf)")
     if args.workers < 1:
         p.error(f"--workers {args.workers} is outside the allowed range [1, inf)")
     out = Path(args.out)
+    owner = Owner("supervisor_suites", {"limit": args.limit, "skip_runs": args.skip_runs,
+                                        "runs_root": args.runs_root.as_posix()})
+    try:
+        check_folder(out, owner, overwrite=args.overwrite, legacy=ENTRIES, adopt_legacy=True)
+    except OutputFolderError as e:
+        p.exit(2, f"{p.prog}: error: {e}\n")
+    with claim_folder(out, owner.job, owner.identity, overwrite=args.overwrite, legacy=ENTRIES,
+                      adopt_legacy=True):
+        return _run(args, out, argv)
+
+
+ENTRIES = ("rows", "summary.json", "summary.md")  # what an earlier version's folder holds
+
+
+def _run(args: argparse.Namespace, out: Path, argv: list[str] | None) -> int:
     table = rows(args.runs_root, args.skip_runs)
     t0 = time.perf_counter()
     jobs = []

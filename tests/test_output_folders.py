@@ -581,3 +581,18 @@ def test_a_forked_child_releasing_its_copy_leaves_the_parents_lock(tmp_path):
         os.waitpid(pid, 0)
         assert held_by(d) == os.getpid()
     assert held_by(d) is None
+
+
+def test_the_supervisor_study_refuses_another_configurations_rows(tmp_path, capsys):
+    """experiments.supervisor_suites resumes from OUT/rows: a folder of another --limit (or another
+    job) is refused before any work, so a resume never mixes rows of two configurations."""
+    from experiments import supervisor_suites
+
+    out = tmp_path / "study"
+    out.mkdir()
+    (out / "owner.json").write_text(json.dumps({"job": "supervisor_suites", "identity": {
+        "limit": 2, "skip_runs": True, "runs_root": "results/generalization/runs"}}))
+    with pytest.raises(SystemExit) as e:
+        supervisor_suites.main(["--out", str(out), "--limit", "1", "--skip-runs"])
+    assert e.value.code == 2 and "another supervisor_suites configuration" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["owner.json"]
