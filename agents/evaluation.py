@@ -147,7 +147,7 @@ class RunEvaluator:
     """
 
     def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None,
-                 supervisor: bool | SupervisorConfig = False) -> None:
+                 supervisor: bool | SupervisorConfig | None = None) -> None:
         from agents.training import load_run, run_model_file
 
         self.run_dir = Path(run_dir)
@@ -161,7 +161,10 @@ class RunEvaluator:
         else:
             self.trained_on = make_scenario(cfg.scenario, **cfg.scenario_overrides)
         self.act = sb3_actor(self.model)
-        # the safety supervisor (agents.supervisor) on every episode: True = its default settings
+        # the safety supervisor (agents.supervisor) on every episode: True = its default settings;
+        # None = as the run trained (its hyperparameter ``supervisor``)
+        if supervisor is None:
+            supervisor = cfg.hyperparameters.supervisor
         self.supervisor = supervisor_config(supervisor)
 
     def env(self, scenario: str | Scenario) -> ResidualEnv:
@@ -207,7 +210,7 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
 
 
 def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int],
-                 model_file: str | None = None, supervisor: bool | SupervisorConfig = False
+                 model_file: str | None = None, supervisor: bool | SupervisorConfig | None = None
                  ) -> list[dict[str, Any]]:
     """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`; its
     agent by default, or ``model_file``; a full model that is not kept is replaced by its slim

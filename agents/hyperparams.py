@@ -127,10 +127,16 @@ class SACConfig:
     # the SAC implementation (ALGOS): "sb3" (torch) or "sbx" (JAX, 2.5-3.4 times the training steps/s
     # on CPU; docs/backends.md)
     algo: str = "sb3"
+    # train under the safety supervisor (agents.supervisor, its default settings) in the loop; the run
+    # is then evaluated under it by default too (agents.evaluation.RunEvaluator)
+    supervisor: bool = False
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
         set_("algo", check_choice("algo", self.algo, ALGOS))
+        if not isinstance(self.supervisor, bool):
+            raise TypeError(f"supervisor must be true or false, got {self.supervisor!r} "
+                            f"({type(self.supervisor).__name__})")
         set_("observation", check_choice("observation", self.observation, tuple(OBSERVATION_LAYOUTS)))
         set_("agent_period_s", check_real("agent_period_s", self.agent_period_s, 0.0, 1.0, low_open=True))
         set_("torch_threads", check_int("torch_threads", self.torch_threads, 1, 1024))
@@ -236,7 +242,8 @@ class ResidualSACConfig(SACConfig):
 ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
 SPEC_LATER: dict[str, Any] = {"error_mean_s": 0.0, "integral_prior_gain": 0.0, "reward_window": "episode",
                               "reward_baseline": "none", "actor_net_arch": None, "residual_authority": 1.0,
-                              "action_penalty": 0.0, "reward_error_scales": 1.0, **ALGO_LATER}
+                              "action_penalty": 0.0, "reward_error_scales": 1.0, "supervisor": False,
+                              **ALGO_LATER}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **SPEC_LATER}
 
 

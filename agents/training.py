@@ -58,6 +58,7 @@ from agents.output_folder import LOCK_FILE, FolderLockedError, claim_folder, hel
 from agents.policy_file import PolicyFileError, SlimModel, read_policy, slim_name
 from agents.residual import ResidualEnv
 from agents.sac import AGENT_KINDS, AgentKind, agent_kind, config_differences, make_agent, saved_backend
+from agents.supervisor import SupervisedEnv, SupervisorConfig
 from hydro_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 from hydro_env.curriculum import WideningCurriculum
 from hydro_env.families import FAMILY_NAMES, get_family
@@ -768,12 +769,15 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
                               f"than the one resumed, in {ckpt_dir}", stacklevel=2)
         _drop_snapshots_after(out, 0 if found is None else found[0])
         monitored: Monitor | None = None
+        # the supervisor in the loop: the buffer holds the agent's own action with the outcome of the
+        # action applied (the supervised one), as a supervised evaluation will run it
+        learn_env = SupervisedEnv(env, SupervisorConfig()) if cfg.supervisor else env
         try:
             if found is not None:
                 step, model_path, buf_path = found
                 record = _read_record(ckpt_dir / f"checkpoint_{step}.json")
                 t_start = _rollback_monitor(monitor_path, record)
-                monitored = Monitor(env, str(monitor_path), override_existing=False)
+                monitored = Monitor(learn_env, str(monitor_path), override_existing=False)
                 monitored.t_start = t_start  # t keeps counting from the header's t_start
                 model = _load_model(kind, cfg.algo, model_path, env=monitored, tensorboard_log=tb)
                 _check_model_matches(model, run, model_path)
@@ -784,7 +788,7 @@ def train(agent: str, scenario: str, timesteps: int, seed: int, out: str | os.Pa
                 if resume and (ckpt_dir.exists() or monitor_path.exists()):
                     warnings.warn(f"resume: no checkpoint of this run in {ckpt_dir}: restarting at step 0",
                                   stacklevel=2)
-                monitored = Monitor(env, str(monitor_path), override_existing=True)
+                monitored = Monitor(learn_env, str(monitor_path), override_existing=True)
                 model = make_agent(agent, monitored, seed=seed, config=cfg, tensorboard_log=tb)
                 diffs = config_differences(model, cfg)
                 if diffs:  # a setting that did not reach the model (the bug of mutable module constants)

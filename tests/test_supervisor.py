@@ -212,3 +212,58 @@ def test_evaluate_cli_supervises_an_agent(tmp_path: Path) -> None:
     assert sup["intervention_rate"] == 0.0
     assert sup["Az"] == rows[False]["conditions"][0]["results"][plain]["Az"]
     assert rows[True]["aggregate"][name]["mean_correction"] == 0.0
+
+
+
+class _CountingSupervisedEnv(SupervisedEnv):
+    """A SupervisedEnv that counts the agent steps it supervised (all instances together)."""
+
+    steps = 0
+
+    def step(self, action):  # noqa: ANN001, ANN201
+        type(self).steps += 1
+        return super().step(action)
+
+
+@pytest.mark.costly(6)
+def test_training_under_the_supervisor(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``train --set supervisor=true``: config.json records it, every training step passes the
+    supervisor, and the run evaluates under it by default (intervention_rate in its results), off on
+    request; without it config.json has no such key and no training step is supervised."""
+    import agents.training
+    from agents.evaluation import RunEvaluator
+    from agents.training import RunConfig
+    from experiments import train as train_cli
+    from hydro_env.scenarios import make_scenario
+
+    monkeypatch.setattr(agents.training, "SupervisedEnv", _CountingSupervisedEnv)
+    for supervised in (True, False):
+        _CountingSupervisedEnv.steps = 0
+        out = tmp_path / str(supervised)
+        argv = ["--agent", "sac-residual-ref", "--timesteps", "300", "--checkpoint-every", "0",
+                "--scenario-set", "duration=1.0", "--scenario-set", "steady_window=[0.5, 1.0]",
+                "--out", str(out), "--no-progress"] + (["--set", "supervisor=true"] if supervised else [])
+        train_cli.main(argv)
+        assert _CountingSupervisedEnv.steps == (300 if supervised else 0)
+        hp = json.loads((out / "config.json").read_text())["hyperparameters"]
+        assert hp.get("supervisor", "absent") == (True if supervised else "absent")
+        cfg = RunConfig.read(out / "config.json")
+        assert cfg.hyperparameters.supervisor is supervised
+        sc = make_scenario(cfg.scenario, **cfg.scenario_overrides)
+        (m,) = RunEvaluator(out).evaluate(sc, [0])
+        assert ("intervention_rate" in m) == supervised
+        assert math.isfinite(m["Az"])
+        if supervised:
+            assert 0.0 <= m["intervention_rate"] <= 1.0
+            (off,) = RunEvaluator(out, supervisor=False).evaluate(sc, [0])
+            assert "intervention_rate" not in off
+
+
+def test_the_supervisor_hyperparameter_is_a_bool_left_out_of_records_when_off() -> None:
+    from agents.hyperparams import LATER_FIELDS, SPEC_LATER, ResidualSACConfig
+
+    with pytest.raises(TypeError, match="supervisor must be true or false, got 'yes'"):
+        ResidualSACConfig(supervisor="yes")
+    assert "supervisor" not in ResidualSACConfig().to_dict(omit=LATER_FIELDS)
+    assert "supervisor" not in ResidualSACConfig().to_dict(omit=SPEC_LATER)
+    assert ResidualSACConfig(supervisor=True).to_dict(omit=LATER_FIELDS)["supervisor"] is True
