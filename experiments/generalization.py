@@ -69,6 +69,7 @@ from agents.output_folder import (
 from agents.residual import BASES
 from agents.sac import AGENT_KINDS, agent_config
 from agents.suite_evaluation import EVAL_SEED0, aggregate_one
+from agents.supervisor import STAT_KEYS
 from agents.training import TIMESTEPS_MAX
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.families import FAMILY_NAMES
@@ -88,6 +89,7 @@ ILC_SEED0 = 20_000
 AGG_KEYS = ("median_Az", "iqm_Az", "mean_Az", "cvar10_Az", "failure_rate", "violation_rate", "win_rate")
 GOAL_MEDIAN_REDUCTION = 0.5   # the issue's goals on envelope-v0, best residual against its base
 GOAL_WIN_RATE = 0.9
+SUPERVISED = " (supervised)"  # the suffix of a learned group's row under the safety supervisor
 
 
 # ----------------------------------------------------------------------------- configuration
@@ -150,10 +152,16 @@ class GeneralizationConfig:
     ilc_iterations: tuple[int, ...] = (1, 3, 5, 10)
     workers: int = 2
     description: str = ""
+    # each learned group's runs also evaluated under the safety supervisor (agents.supervisor, its
+    # default settings): the suites' summaries add a row "GROUP (supervised)" beside each group's own
+    supervised_rows: bool = False
 
     def __post_init__(self) -> None:
         from agents.controller import CONTROLLERS
         from agents.hyperparams import check_int
+
+        if not isinstance(self.supervised_rows, bool):
+            raise TypeError(f"supervised_rows must be true or false, got {self.supervised_rows!r}")
 
         check_choice("family", self.family, FAMILY_NAMES)
         check_choice("base", self.base, BASES)
@@ -183,7 +191,8 @@ class GeneralizationConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "configuration") -> GeneralizationConfig:
         known = {"description", "note", "family", "base", "timesteps", "checkpoint_every", "learned",
-                 "hyperparameters", "scripted", "suites", "suite_limit", "fixed_trajectory", "workers"}
+                 "hyperparameters", "scripted", "suites", "suite_limit", "fixed_trajectory", "workers",
+                 "supervised_rows"}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"{source}: unknown entries {unknown}; accepted: {sorted(known)}")
@@ -199,7 +208,8 @@ class GeneralizationConfig:
                        fixed_eval_seeds=fixed.get("eval_seeds", 5),
                        fixed_overrides=dict(fixed.get("scenario_overrides") or {}),
                        ilc_iterations=tuple(fixed.get("ilc_iterations", (1, 3, 5, 10))),
-                       workers=d.get("workers", 2), description=d.get("description", ""))
+                       workers=d.get("workers", 2), description=d.get("description", ""),
+                       supervised_rows=d.get("supervised_rows", False))
         except KeyError as e:
             raise ValueError(f"{source}: the entry {e.args[0]!r} is missing") from None
         except TypeError as e:
@@ -222,7 +232,8 @@ class GeneralizationConfig:
                        fixed_scenarios=tuple(spec["fixed_scenarios"]),
                        fixed_eval_seeds=spec["fixed_eval_seeds"],
                        fixed_overrides=dict(spec["fixed_overrides"]),
-                       ilc_iterations=tuple(spec["ilc_iterations"]))
+                       ilc_iterations=tuple(spec["ilc_iterations"]),
+                       supervised_rows=spec.get("supervised_rows", False))
         except KeyError as e:
             raise ResultFileError(f"{source}: the entry {e.args[0]!r} is missing") from None
         except (TypeError, ValueError, AttributeError) as e:
@@ -265,7 +276,9 @@ class GeneralizationConfig:
                 "scripted": list(self.scripted), "suites": list(self.suites),
                 "suite_limit": self.suite_limit, "fixed_scenarios": list(self.fixed_scenarios),
                 "fixed_eval_seeds": self.fixed_eval_seeds, "fixed_overrides": self.fixed_overrides,
-                "ilc_iterations": list(self.ilc_iterations)}
+                "ilc_iterations": list(self.ilc_iterations),
+                # only when on: a benchmark specified before the option keeps its spec
+                **({"supervised_rows": True} if self.supervised_rows else {})}
 
     @property
     def eval_seeds(self) -> list[int]:
@@ -288,7 +301,7 @@ def make_jobs(cfg: GeneralizationConfig, out: Path) -> list[dict[str, Any]]:
         jobs.append({"kind": "learned", "group": g.name, "agent": g.agent, "seed": seed, "dir": str(d),
                      "path": str(d / JOB_RESULT), "config": cfg.agent_hyperparameters(g),
                      "family": cfg.family, "timesteps": cfg.timesteps, "curriculum": g.curriculum,
-                     "select": g.select,
+                     "select": g.select, **({"supervised": True} if cfg.supervised_rows else {}),
                      "checkpoint_every": cfg.checkpoint_every, **common})
     jobs += [{"kind": "ilc", "scenario": s, "base": cfg.base, "iterations": max(cfg.ilc_iterations),
               "overrides": cfg.fixed_overrides, "path": str(out / "ilc" / f"{s}.json")}
@@ -362,9 +375,21 @@ def _learned_job(job: dict[str, Any]) -> dict[str, Any]:
     for s in job["fixed"]:
         sc = make_scenario(s, **job["fixed_overrides"])
         fixed[s] = [condition_result(m, sc) for m in run.evaluate(sc, job["eval_seeds"])]
+    eval_s = time.perf_counter() - t0
+    supervised = {}
+    if job.get("supervised"):  # the same model and conditions under the supervisor, with its statistics
+        run = RunEvaluator(d, run.model_file, supervisor=True)
+        for suite in job["suites"]:
+            scs, conds = _suite_conditions(suite, job["suite_limit"])
+            supervised[suite] = []
+            for sc, c in zip(scs, conds):
+                (m,) = run.evaluate(sc, [int(c["seed"])])
+                supervised[suite].append({**condition_result(m, sc), **{k: m[k] for k in STAT_KEYS}})
     return {"group": job["group"], "agent": job["agent"], "seed": job["seed"], "train_s": train_s,
-            "eval_s": time.perf_counter() - t0, "suites": suites, "fixed": fixed,
-            **({} if selection is None else {"selection": selection})}
+            "eval_s": eval_s, "suites": suites, "fixed": fixed,
+            **({} if selection is None else {"selection": selection}),
+            **({"suites_supervised": supervised,
+                "supervised_eval_s": time.perf_counter() - t0 - eval_s} if job.get("supervised") else {})}
 
 
 JOB_KINDS = {"scripted": _scripted_job, "ilc": _ilc_job, "learned": _learned_job}
@@ -423,6 +448,11 @@ def check_result(job: dict[str, Any], r: Any, conditions: dict[str, int]) -> Non
             raise ResultFileError(f"{path}: the entry {key!r} is missing or not an object")
     for suite in job["suites"]:
         _episodes(path, f"suites[{suite!r}]", r["suites"].get(suite), conditions[suite])
+        if job.get("supervised"):
+            if not isinstance(r.get("suites_supervised"), dict):
+                raise ResultFileError(f"{path}: the entry 'suites_supervised' is missing or not an object")
+            _episodes(path, f"suites_supervised[{suite!r}]", r["suites_supervised"].get(suite),
+                      conditions[suite])
     for s in job["fixed"]:
         _episodes(path, f"fixed[{s!r}]", r["fixed"].get(s), 1)
     sel = r.get("selection")
@@ -508,6 +538,14 @@ def summarize(cfg: GeneralizationConfig, res: dict[str, Any], meta: dict[str, An
                 per_group[g.name] = [runs[s]["suites"][suite] for s in sorted(runs)]
                 agg[g.name] = aggregate_seeds(per_group[g.name], scripted[own]["suites"][suite])
                 agg[g.name]["win_rate_against"] = own
+                if cfg.supervised_rows:
+                    n = g.name + SUPERVISED
+                    per_group[n] = [runs[s]["suites_supervised"][suite] for s in sorted(runs)]
+                    agg[n] = aggregate_seeds(per_group[n], scripted[own]["suites"][suite])
+                    agg[n]["win_rate_against"] = own
+                    # the supervisor's figures: mean over conditions, then over training seeds
+                    for k in STAT_KEYS:
+                        agg[n][k] = float(np.mean([np.mean([m[k] for m in r]) for r in per_group[n]]))
         conds = load_data(suite)["conditions"][:cfg.suite_limit]
         rows, beyond = [], []
         for i, c in enumerate(conds):
@@ -601,6 +639,12 @@ def markdown(summary: dict[str, Any], cfg: GeneralizationConfig) -> str:
                                        else f" (vs {against})")
             lines.append(f"| {n} | {med} | {_g(a['iqm_Az'])} | {_g(a['cvar10_Az'])} | "
                          f"{a['failure_rate']:.3f} | {a['violation_rate']:.3f} | {win} | {a['seeds']} |")
+        sup = {n: a for n, a in s["aggregate"].items() if "intervention_rate" in a}
+        if sup:  # supervised_rows
+            lines += ["", "Under the safety supervisor (agents.supervisor), the share of agent steps it "
+                      "changed and its mean correction: " + "; ".join(
+                          f"{n} {a['intervention_rate']:.4f}, {_g(a['mean_correction'])}"
+                          for n, a in sup.items()) + "."]
         if s["violations_beyond_base"]:
             lines += ["", "Conditions where a learned agent left the bounds and its base did not:", ""]
             lines += [f"- {v['name']} (base {v['base']}) on `{v['condition']}` ({v['seeds_violated']} "

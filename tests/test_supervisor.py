@@ -267,3 +267,41 @@ def test_the_supervisor_hyperparameter_is_a_bool_left_out_of_records_when_off() 
     assert "supervisor" not in ResidualSACConfig().to_dict(omit=LATER_FIELDS)
     assert "supervisor" not in ResidualSACConfig().to_dict(omit=SPEC_LATER)
     assert ResidualSACConfig(supervisor=True).to_dict(omit=LATER_FIELDS)["supervisor"] is True
+
+
+@pytest.mark.costly(15)
+def test_generalization_supervised_rows(tmp_path: Path) -> None:
+    """``supervised_rows: true``: each learned group's runs are evaluated again under the supervisor, and
+    the suites' summary adds "GROUP (supervised)" with its per-condition figures and the supervisor's
+    statistics; the option is in the spec only when on (a benchmark specified before it keeps its spec)."""
+    from experiments.generalization import SUPERVISED, GeneralizationConfig, main
+
+    tiny = {"family": "envelope-random", "base": "C1-AW", "timesteps": 100, "checkpoint_every": 0,
+            "learned": [{"name": "ref", "agent": "sac-residual-ref", "seeds": 1}],
+            "hyperparameters": {"sac-residual-ref": {"learning_starts": 50, "actor_delay": 50}},
+            "scripted": ["C1-AW"], "suites": ["envelope-v0"], "suite_limit": 2,
+            "fixed_trajectory": {"scenarios": ["example3"], "eval_seeds": 1,
+                                 "scenario_overrides": {"duration": 1.0, "steady_window": [0.5, 1.0]},
+                                 "ilc_iterations": [1]},
+            "workers": 1, "supervised_rows": True}
+    assert "supervised_rows" not in GeneralizationConfig.from_dict({**tiny, "supervised_rows": False}).spec()
+    assert GeneralizationConfig.from_dict(tiny).spec()["supervised_rows"] is True
+    with pytest.raises(ValueError, match="supervised_rows must be true or false"):
+        GeneralizationConfig.from_dict({**tiny, "supervised_rows": "yes"})
+    cfg = tmp_path / "config.json"
+    cfg.write_text(json.dumps(tiny))
+    summary = main(["--out", str(tmp_path / "out"), "--config", str(cfg)])
+    s = summary["suites"]["envelope-v0"]
+    assert set(s["aggregate"]) == {"C1-AW", "ref", "ref" + SUPERVISED}
+    sup = s["aggregate"]["ref" + SUPERVISED]
+    assert set(STAT_KEYS) <= set(sup) and 0.0 <= sup["intervention_rate"] <= 1.0
+    assert sup["win_rate_against"] == "C1-AW" and "intervention_rate" not in s["aggregate"]["ref"]
+    job = json.loads((tmp_path / "out" / "runs" / "ref" / "seed0" / "job_result.json").read_text())
+    for i, row in enumerate(s["conditions"]):
+        r = job["suites_supervised"]["envelope-v0"][i]
+        assert row["Az"]["ref" + SUPERVISED] == [r["Az"]]
+        assert row["violated"]["ref" + SUPERVISED] == int(r["violated"])
+        if r["intervention_rate"] == 0.0:  # never changed: the same episode as unsupervised
+            assert r["Az"] == row["Az"]["ref"][0]
+    assert summary["best_residual"] == "ref"
+    assert "ref (supervised)" in (tmp_path / "out" / "summary.md").read_text()
