@@ -1,7 +1,8 @@
 """Scripted against learned: C1, PID, both C1-residual channels and pure SAC.
 
     python -m experiments.benchmark --out DIR [--quick] [--timesteps N] [--seeds K] [--workers W]
-        [--eval-seeds E] [--scenarios NAME ...] [--hyperparams FILE] [--overwrite | --resume] [--replot]
+        [--eval-seeds E] [--scenarios NAME ...] [--hyperparams FILE] [--supervised-rows]
+        [--overwrite | --resume] [--replot]
         [--backend process|ray] [--address auto|HOST:PORT] [--max-retries R]
 
 For each scenario (example3 and the friction/parameter mismatch scenario by default), every learned
@@ -54,6 +55,7 @@ from agents.learning_curves import learning_curves
 from agents.output_folder import ClaimedFolder, OutputFolderError, check_job, claim_folder, digest_of
 from agents.sac import AGENT_KINDS, agent_config
 from agents.suite_evaluation import EVAL_SEED0
+from agents.supervisor import STAT_KEYS, SupervisedEnv, SupervisorConfig
 from hydro_env.atomic import atomic_write_json, atomic_write_text
 from hydro_env.metrics import INDEX_KEYS
 from hydro_env.scenarios import SCENARIOS as ALL_SCENARIOS
@@ -71,6 +73,7 @@ BENCHMARK_JOB = "benchmark"
 # a folder's entries before owner.json: the results and the figures (agents.output_folder's legacy)
 LEGACY_ENTRIES = (*RESULT_ENTRIES, "learning_curves_*.png", "errors_*.png", "az_*.png")
 JOB_RESULT = "job_result.json"      # a finished training run's result, in its run directory
+SUPERVISED = " (supervised)"        # the suffix of a learned row under the safety supervisor
 
 
 @dataclass(frozen=True)
@@ -86,8 +89,13 @@ class Budget:
     scenarios: tuple[str, ...] = SCENARIOS
     quick: bool = False
     scenario_overrides: dict[str, Any] = field(default_factory=dict)
+    # each learned run evaluated again under the safety supervisor (agents.supervisor, its defaults):
+    # the summary adds "AGENT (supervised)" beside each learned row
+    supervised_rows: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.supervised_rows, bool):
+            raise TypeError(f"supervised_rows must be true or false, got {self.supervised_rows!r}")
         check_int("timesteps", self.timesteps, 1, TIMESTEPS_MAX)
         check_int("seeds", self.seeds, 1, 1000)
         check_int("eval_seeds", self.eval_seeds, 1, 1000)
@@ -128,22 +136,31 @@ def agent_configs(quick: bool, sections: dict[str, dict[str, Any]] | None = None
 def _train_and_eval(job: dict[str, Any]) -> dict[str, Any]:
     """One training run and its evaluation, in a worker process; ``job["config"]`` is the agent's
     configuration as a dict (what crosses the process boundary)."""
-    from agents.evaluation import evaluate_residual, sb3_actor
+    from agents.evaluation import evaluate_policy, evaluate_residual, sb3_actor
     from agents.training import RunConfig, make_training_env, train
 
     config = AGENT_KINDS[job["agent"]].config_class.from_dict(job["config"])
+    make_env = lambda: make_training_env(job["agent"], job["scenario"], config,  # noqa: E731
+                                         scenario_overrides=job["overrides"])
     t0 = time.perf_counter()
     model = train(job["agent"], job["scenario"], job["timesteps"], job["seed"], job["dir"],
                   checkpoint_every=0, progress_bar=False, scenario_overrides=job["overrides"],
                   config=config, overwrite=True)
     train_s = time.perf_counter() - t0
-    env = make_training_env(job["agent"], job["scenario"], config, scenario_overrides=job["overrides"])
+    env = make_env()
+    if config.supervisor:  # trained under the supervisor: evaluated under it, as RunEvaluator does
+        env = SupervisedEnv(env, SupervisorConfig())
     metrics, first = evaluate_residual(env, sb3_actor(model), job["eval_seeds"])
     shutil.rmtree(Path(job["dir"]) / "checkpoints", ignore_errors=True)
-    held = RunConfig.read(Path(job["dir"]) / "config.json").hyperparameters.to_dict()
-    return {**{k: job[k] for k in ("agent", "scenario", "seed")}, "train_s": train_s,
-            "metrics": metrics, "trace": {k: v.tolist() for k, v in first.items()},
-            "hyperparameters": held}
+    hp = RunConfig.read(Path(job["dir"]) / "config.json").hyperparameters
+    held = hp.to_dict(omit={"supervisor": False})  # as before the option, where it is off
+    out = {**{k: job[k] for k in ("agent", "scenario", "seed")}, "train_s": train_s,
+           "metrics": metrics, "trace": {k: v.tolist() for k, v in first.items()},
+           "hyperparameters": held}
+    if job.get("supervised"):  # the same model and seeds under the supervisor, with its statistics
+        out["metrics_supervised"] = evaluate_policy(SupervisedEnv(make_env(), SupervisorConfig()),
+                                                    sb3_actor(model), job["eval_seeds"])
+    return out
 
 
 def _scripted(name: str, scenario: str, seeds: list[int], overrides: dict[str, Any]
@@ -309,6 +326,9 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
     ap.add_argument("--workers", type=int_arg(1, 256), default=None)
     ap.add_argument("--scenarios", nargs="+", default=None, choices=sorted(ALL_SCENARIOS))
     ap.add_argument("--hyperparams", metavar="FILE", help="JSON file of hyperparameter overrides")
+    ap.add_argument("--supervised-rows", action="store_true",
+                    help="evaluate every learned run under the safety supervisor too: rows "
+                         "'AGENT (supervised)'")
     ap.add_argument("--overwrite", action="store_true",
                     help="delete DIR's earlier benchmark results (runs/, summary.json, benchmark.md)")
     ap.add_argument("--resume", action="store_true",
@@ -334,7 +354,8 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
                                   "--resume to continue it, --overwrite to replace it, or choose "
                                   "another directory")
         budget = Budget.of(a.quick, timesteps=a.timesteps, seeds=a.seeds, eval_seeds=a.eval_seeds,
-                           workers=a.workers, scenarios=a.scenarios)
+                           workers=a.workers, scenarios=a.scenarios,
+                           supervised_rows=True if a.supervised_rows else None)
         if a.hyperparams:
             check_in_file(a.hyperparams, option="--hyperparams")
         sections = read_hyperparams_file(a.hyperparams, list(AGENT_KINDS)) if a.hyperparams else {}
@@ -361,8 +382,11 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
 
 def spec_of(budget: Budget, configs: dict[str, SACConfig]) -> dict[str, Any]:
     """What a benchmark's results depend on: its budget (less the workers) and configurations."""
-    b = {k: (list(v) if isinstance(v, tuple) else v) for k, v in budget.__dict__.items() if k != "workers"}
-    return json.loads(json.dumps({"budget": b, "configs": {k: c.to_dict() for k, c in configs.items()}}))
+    # options added later are left out at their off value: a benchmark started before them resumes
+    b = {k: (list(v) if isinstance(v, tuple) else v) for k, v in budget.__dict__.items()
+         if k != "workers" and not (k == "supervised_rows" and not v)}
+    return json.loads(json.dumps({"budget": b, "configs": {k: c.to_dict(omit={"supervisor": False})
+                                                           for k, c in configs.items()}}))
 
 
 def check_resumable(out: Path, spec: dict[str, Any]) -> None:
@@ -396,7 +420,8 @@ def run(out: Path, budget: Budget, configs: dict[str, SACConfig], backend: Backe
     seeds = budget.seeds
     jobs = [{"agent": ag, "scenario": sc, "seed": s, "timesteps": budget.timesteps,
              "config": configs[ag].to_dict(), "dir": str(out / "runs" / sc / ag / f"seed{s}"),
-             "eval_seeds": eval_seeds, "overrides": overrides}
+             "eval_seeds": eval_seeds, "overrides": overrides,
+             **({"supervised": True} if budget.supervised_rows else {})}
             for sc in budget.scenarios for ag in LEARNED for s in range(seeds)]
 
     def report(job: dict[str, Any], r: dict[str, Any], reused: bool) -> None:
@@ -424,6 +449,10 @@ def run(out: Path, budget: Budget, configs: dict[str, SACConfig], backend: Backe
             results[sc][name] = aggregate([r["metrics"] for r in rs])
             traces[sc][name] = rs[0]["trace"]
             run_dirs[sc][ag] = [out / "runs" / sc / ag / f"seed{r['seed']}" for r in rs]
+            if budget.supervised_rows:  # the supervisor's figures: mean over episodes and seeds
+                sup = results[sc][name + SUPERVISED] = aggregate([r["metrics_supervised"] for r in rs])
+                sup.update({k: float(np.mean([m[k] for r in rs for m in r["metrics_supervised"]]))
+                            for k in STAT_KEYS})
     held = {r["agent"]: r["hyperparameters"] for r in learned}  # the same for every seed and scenario
     wall = time.perf_counter() - t_start
     summary = {"budget": {"timesteps": budget.timesteps, "seeds": seeds,

@@ -305,3 +305,30 @@ def test_generalization_supervised_rows(tmp_path: Path) -> None:
             assert r["Az"] == row["Az"]["ref"][0]
     assert summary["best_residual"] == "ref"
     assert "ref (supervised)" in (tmp_path / "out" / "summary.md").read_text()
+
+
+@pytest.mark.costly(12)
+def test_benchmark_supervised_rows(tmp_path: Path) -> None:
+    """``experiments.benchmark --supervised-rows``: every learned row gets an "AGENT (supervised)" twin
+    with the supervisor's statistics, evaluated on the same model and seeds; the option and the
+    ``supervisor`` hyperparameter enter the spec only when on (a benchmark started before them resumes)."""
+    from experiments import benchmark as bm
+
+    off = bm.Budget.of(True, scenarios=["example3"])
+    spec = bm.spec_of(off, bm.agent_configs(True))
+    assert "supervised_rows" not in spec["budget"]
+    assert all("supervisor" not in c for c in spec["configs"].values())
+    assert bm.spec_of(bm.Budget.of(True, supervised_rows=True), bm.agent_configs(True))["budget"][
+        "supervised_rows"] is True
+    summary = bm.main(["--out", str(tmp_path), "--quick", "--scenarios", "example3", "--timesteps", "100",
+                       "--workers", "1", "--supervised-rows"])
+    rows = summary["scenarios"]["example3"]
+    for kind in bm.AGENT_KINDS.values():
+        plain, sup = rows[kind.display_name], rows[kind.display_name + bm.SUPERVISED]
+        assert set(STAT_KEYS) <= set(sup) and 0.0 <= sup["intervention_rate"] <= 1.0
+        assert "intervention_rate" not in plain and sup["seeds"] == plain["seeds"]
+        if sup["intervention_rate"] == 0.0:  # never changed: the very episode of the plain row
+            assert sup["Az"] == plain["Az"]
+        # the issue's goal: no supervised row leaves the bounds where the scripted base stays inside
+        if rows["C1"]["violations"] == 0:
+            assert sup["violations"] == 0
