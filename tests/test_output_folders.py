@@ -290,15 +290,21 @@ def test_two_fresh_runs_into_one_folder_at_once_one_is_refused_with_the_others_p
             p.communicate()
 
 
-def test_train_refuses_an_evaluation_folder_instead_of_mixing_files(tmp_path, capsys):
-    from experiments import train as train_cli
-
+def _evaluation_folders(tmp_path):
+    """An evaluation's folder (owner.json) and an earlier version's one (its files, no owner.json)."""
     owned, legacy = tmp_path / "eval", tmp_path / "old-eval"
     with claim_folder(owned, "evaluate", {"suite": "envelope-v0"}):
         (owned / "summary.json").write_text("{}")
     legacy.mkdir()
     for name in ("summary.json", "az_cdf.png"):
         (legacy / name).write_text("x")
+    return owned, legacy
+
+
+def test_train_refuses_an_evaluation_folder_instead_of_mixing_files(tmp_path, capsys):
+    from experiments import train as train_cli
+
+    owned, legacy = _evaluation_folders(tmp_path)
     for d, why in ((owned, "another job's output"), (legacy, "files no train job wrote")):
         before = sorted(p.name for p in d.iterdir())
         with pytest.raises(SystemExit) as e:
@@ -438,12 +444,7 @@ def test_generalization_summarize_or_resume_of_a_missing_folder_creates_nothing(
 def test_generalization_refuses_an_evaluation_folder_instead_of_mixing_files(tmp_path, capsys):
     from experiments.generalization import main
 
-    owned, legacy = tmp_path / "eval", tmp_path / "old-eval"
-    with claim_folder(owned, "evaluate", {"suite": "envelope-v0"}):
-        (owned / "summary.json").write_text("{}")
-    legacy.mkdir()
-    for name in ("summary.json", "az_cdf.png"):
-        (legacy / name).write_text("x")
+    owned, legacy = _evaluation_folders(tmp_path)
     for d, why in ((owned, "another job's output (evaluate"), (legacy, "files no generalization job wrote")):
         before = sorted(p.name for p in d.iterdir())
         for extra in ([], ["--resume"]):
