@@ -13,7 +13,7 @@ import pytest
 from agents.hyperparams import ResidualSACConfig, SACConfig, read_hyperparams_file
 from agents.residual import c1_command_scale
 from agents.sac import AGENT_KINDS, agent_config, make_agent
-from agents.training import RunConfig, RunFileError, load_run, make_training_env, resolve_config
+from agents.training import RunConfig, RunFileError, load_run, make_training_env, resolve_config, train
 from experiments import benchmark
 from experiments import train as train_cli
 
@@ -88,9 +88,17 @@ def test_the_defaults_are_the_committed_runs_configuration(agent):
 
 
 def test_a_legacy_config_that_misstates_its_model_is_refused(tmp_path):
-    """A format-1 quick run recorded actor_delay 100 while its model held 2000: loading says so."""
+    """A format-1 quick run recorded actor_delay 100 while its model held 2000: loading says so.
+    The full checkpoint is trained here (50 steps, the committed run's defaults and seed) and saved
+    as the runs of format 1 were, without a recorded identity; its config.json is the committed
+    format-1 one (the committed runs keep only their slim policies, which hold no actor delay)."""
     run = tmp_path / "run"
-    shutil.copytree(COMMITTED / "example3" / "sac-residual" / "seed0", run)
+    train("sac-residual", "example3", 50, 0, run, checkpoint_every=0, progress_bar=False)
+    model, _ = load_run(run)
+    model.run_identity = None  # format 1 predates the identity saved in the model
+    model.save(run / "model.zip")
+    shutil.copyfile(COMMITTED / "example3" / "sac-residual" / "seed0" / "config.json", run / "config.json")
+    load_run(run)  # the committed record is the model's, as trained
     d = json.loads((run / "config.json").read_text())
     d["hyperparameters"]["residual_actor_delay"] = 100
     (run / "config.json").write_text(json.dumps(d))

@@ -200,8 +200,9 @@ def test_the_main_benchmark_keeps_a_slim_policy_of_every_model() -> None:
 def test_the_main_benchmarks_slim_policy_reproduces_its_committed_az_bit_for_bit() -> None:
     """The best residual's seed 0 on one envelope-v0 condition through its selected_policy.npz: the
     committed Az to 1e-9 (what one machine gives bit for bit; the SBX models reproduce to 1e-9 on
-    other CPUs), and the full model's Az exactly where the full model is still in the tree; on
-    1,200 observations of its closed loop the actions are the full model's, to the bit."""
+    other CPUs). The full checkpoints are no longer in the tree: that a slim policy acts as its full
+    model to the bit is tested on runs trained here (above), and experiments.slim_models checked it
+    for every committed one before the checkpoints left (MODELS.sha256 lists them)."""
     pytest.importorskip("sbx", reason="an SBX run: pip install -e '.[jax]'")
     summary = json.loads((MAIN / "summary.json").read_text())
     name = summary["best_residual"]
@@ -212,17 +213,28 @@ def test_the_main_benchmarks_slim_policy_reproduces_its_committed_az_bit_for_bit
     slim = RunEvaluator(run, "selected_policy.npz")
     (m,) = slim.evaluate(load("envelope-v0")[i], [row["seed"]])
     assert m["Az"] == pytest.approx(row["Az"][name][0], rel=1e-9)
-    if (run / "selected_model.zip").is_file():
-        full = RunEvaluator(run, "selected_model.zip")
-        (f,) = full.evaluate(load("envelope-v0")[i], [row["seed"]])
-        assert f == m
-        same_actions(full.model, slim.model, episode_observations(slim, N_OBS))
+    assert RunEvaluator(run).model.path == run / "selected_policy.npz"  # the run's agent, by default
 
 
 # ----------------------------------------------------------------------------- manifests
+def _git_checkout() -> bool:
+    return shutil.which("git") is not None and subprocess.run(
+        ["git", "rev-parse", "--is-inside-work-tree"], cwd=ROOT, capture_output=True, text=True
+    ).stdout.strip() == "true"
+
+
+def test_no_full_checkpoint_is_tracked_under_results() -> None:
+    """Issue 28: the tree keeps slim policies and MODELS.sha256 manifests, never a full SB3/SBX
+    checkpoint (``*.zip``) or replay buffer (``*.pkl``): a clone does not download them."""
+    if not _git_checkout():
+        pytest.skip("not a git checkout: no tracked files to check")
+    found = tracked("*.zip") + tracked("*.pkl")  # a pathspec's * matches across folders
+    assert not found, f"{len(found)} model files tracked under results/, e.g. {found[:3]} (git rm --cached)"
+
+
 def test_every_committed_manifest_is_well_formed_and_matches_the_models_still_tracked() -> None:
     """Every results folder that holds or held model files has a MODELS.sha256 of sha256sum's format
-    listing them; the model files still tracked have the hashes listed."""
+    listing them; any model file tracked has the hash listed."""
     models = tracked("**/*.zip") + tracked("**/*.pkl")
     manifests = tracked("*/MODELS.sha256")
     studies = {Path(f).parts[1] for f in models}
