@@ -27,7 +27,9 @@ from agents.residual import (
     REWARD_BASELINES,
     REWARD_ERROR_SCALES_RANGE,
     REWARD_WINDOWS,
+    check_error_activity,
     check_residual_authority,
+    check_residual_gate,
 )
 from hydro_env.observation import OBSERVATION_LAYOUTS
 from hydro_env.validation import check_choice, check_keywords
@@ -114,6 +116,13 @@ class SACConfig:
     # the learned residual's share of the action range on top of that prior (ResidualEnv,
     # ``residual_authority``): clip(s a + loop); 1 = the whole range
     residual_authority: float = 1.0
+    # the error-activity feature (ResidualEnv, ``error_activity_s``, ``error_activity_window_s``): the
+    # mean over the window of |the leaky mean of the log-error over error_activity_s| [s]; 0 = none
+    error_activity_s: float = 0.0
+    error_activity_window_s: float = 1.0
+    # the gate on the learned residual (ResidualEnv, ``residual_gate``): [h_lo, h_hi] of the
+    # error-activity feature between which the residual's scale goes from 0 to 1; None = no gate
+    residual_gate: tuple[float, float] | None = None
     # training rewards (ResidualEnv, ``reward_window``, ``reward_baseline``): "steady" counts only the
     # scenario's steady window (where the suites take Az); "base" subtracts the base controller's
     # reward on a shadow plant with the same draw and noise (the improvement over the base)
@@ -169,6 +178,11 @@ class SACConfig:
         set_("integral_prior_gain", check_real("integral_prior_gain", self.integral_prior_gain, 0.0, 1e4))
         set_("residual_authority",
              check_residual_authority(self.residual_authority, self.integral_prior_gain))
+        activity = check_error_activity(self.error_activity_s, self.error_activity_window_s,
+                                        self.agent_period_s)
+        set_("error_activity_s", activity[0])
+        set_("error_activity_window_s", activity[1])
+        set_("residual_gate", check_residual_gate(self.residual_gate, self.error_activity_s))
         set_("reward_window", check_choice("reward_window", self.reward_window, REWARD_WINDOWS))
         set_("reward_baseline", check_choice("reward_baseline", self.reward_baseline, REWARD_BASELINES))
         set_("action_penalty", check_real("action_penalty", self.action_penalty, 0.0, ACTION_PENALTY_MAX))
@@ -243,6 +257,7 @@ ALGO_LATER: dict[str, Any] = {"algo": "sb3"}
 SPEC_LATER: dict[str, Any] = {"error_mean_s": 0.0, "integral_prior_gain": 0.0, "reward_window": "episode",
                               "reward_baseline": "none", "actor_net_arch": None, "residual_authority": 1.0,
                               "action_penalty": 0.0, "reward_error_scales": 1.0, "supervisor": False,
+                              "error_activity_s": 0.0, "error_activity_window_s": 1.0, "residual_gate": None,
                               **ALGO_LATER}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **SPEC_LATER}
 

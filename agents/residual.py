@@ -36,6 +36,18 @@ residual on it (its own a is what ``prev_agent_action`` holds). ``residual_autho
 (default 1) bounds that residual to s of the action range on top of the loop: the learned part
 can then move the loop's correction by at most s D.
 
+With ``error_activity_s`` = tau_f > 0 one more feature, ``"error_activity"``: h, the leaky mean
+over ``error_activity_window_s`` = tau_w of min(|g|, 1), g the leaky mean over tau_f of the
+observed log-error (both updated every agent period, as m is). Measurement noise averages out of g;
+the error's slow part (friction, disturbances, mismatch) does not. So h tells a draw whose base (or
+loop) tracks to the noise floor from one where it does not, from the measurement history alone: a
+deployable statistic of the kind a rapid-motor-adaptation encoder learns. The cap lets a start
+transient's error (many error scales) leave h within a few tau_w instead of dominating it for
+seconds. With ``residual_gate`` = (h_lo, h_hi) as well, the agent's own action is scaled by the
+gate w = clip((h - h_lo) / (h_hi - h_lo), 0, 1) on the h it observed: the action applied is
+clip(w s a + loop) (w a without the prior). Where the loop is already at the noise floor the
+residual then vanishes and cannot cost; any a gives the loop there, bit for bit.
+
 Reward: the mean of the environment's rewards over the agent period (the termination penalty
 included). Four training options change it, never the observation or the action (so a run is
 evaluated the same either way):
@@ -92,6 +104,10 @@ CHANNELS = ("voltage", "reference", "none")
 N_EXTRA = 4
 # the names of the features ResidualEnv appends to the env's observation, and the optional fifth
 EXTRA_FIELDS = ("base_action", "prev_agent_action", "ref_correction", "ref_correction_rate")
+# the error-activity feature's name (error_activity_s > 0), after "error_mean" when both are there
+ERROR_ACTIVITY_FIELD = "error_activity"
+# the error-activity feature's cap on |g| (in log-error units, about one error scale)
+ACTIVITY_CAP = 1.0
 REWARD_WINDOWS = ("episode", "steady")
 REWARD_BASELINES = ("none", "base")
 # the largest action_penalty: above it |a| costs more than the tracking reward can give (about 1 per step)
@@ -132,7 +148,9 @@ class ResidualEnv(gym.Wrapper):
                  error_mean_s: float = 0.0, integral_prior_gain: float = 0.0,
                  reward_window: str = "episode", reward_baseline: str = "none",
                  residual_authority: float = 1.0, action_penalty: float = 0.0,
-                 reward_error_scales: float = 1.0) -> None:
+                 reward_error_scales: float = 1.0, error_activity_s: float = 0.0,
+                 error_activity_window_s: float = 1.0,
+                 residual_gate: tuple[float, float] | None = None) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not isinstance(base, HydroServoEnv):
@@ -176,6 +194,13 @@ class ResidualEnv(gym.Wrapper):
             raise ValueError(f"integral_prior_gain = {integral_prior_gain!r} acts on the error-history "
                              "feature: give error_mean_s > 0 as well")
         self.residual_authority = check_residual_authority(residual_authority, self.integral_prior_gain)
+        self.error_activity_s, self.error_activity_window_s = check_error_activity(
+            error_activity_s, error_activity_window_s, self.agent_period)
+        if self.error_activity_s > 0.0 and "log_error" not in base.observation_fields:
+            raise ValueError("error_activity_s needs the env's log_error feature")
+        self._activity_slot = base.observation_fields.index("log_error") if self.error_activity_s > 0 else -1
+        self._activity = np.zeros(2)  # (g, h): the fast mean of the log-error and h, the mean of |g|
+        self.residual_gate = check_residual_gate(residual_gate, self.error_activity_s)
         self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
         self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
         self.action_penalty = check_range("action_penalty", action_penalty, 0.0, ACTION_PENALTY_MAX)
@@ -215,6 +240,24 @@ class ResidualEnv(gym.Wrapper):
         return self._error_mean
 
     @property
+    def error_activity(self) -> float:
+        """The error-activity feature h as the agent saw it last (0 without the feature)."""
+        return float(self._activity[1])
+
+    def action_split(self) -> tuple[float, float]:
+        """(scale, loop) of the action the next step applies for the agent's action a: clip(scale a +
+        loop), scale = the residual's authority times the gate's w (1 and 0 without the prior or
+        the gate), both from the observation the agent saw last."""
+        scale, loop = 1.0, 0.0
+        if self.integral_prior_gain > 0.0:  # the loop on the feature the agent saw, as a float32
+            scale = self.residual_authority  # action of the action space (the loop's policy)
+            loop = float(np.float32(integral_action(self.integral_prior_gain,
+                                                    float(np.float32(self._error_mean)))))
+        if self.residual_gate is not None:
+            scale *= gate_weight(self.residual_gate, float(np.float32(self._activity[1])))
+        return scale, loop
+
+    @property
     def block_settings(self) -> np.ndarray:
         """The settings array of :func:`residual_block` this env runs with."""
         return self._block_settings
@@ -233,20 +276,30 @@ class ResidualEnv(gym.Wrapper):
     def observation_fields(self) -> tuple[str, ...]:
         """The names of the observation's slots: the env's, then :data:`EXTRA_FIELDS` (and
         ``"error_mean"`` with ``error_mean_s`` > 0)."""
-        extra = EXTRA_FIELDS + ((ERROR_MEAN_FIELD,) if self.error_mean_s > 0.0 else ())
+        extra = (EXTRA_FIELDS + ((ERROR_MEAN_FIELD,) if self.error_mean_s > 0.0 else ())
+                 + ((ERROR_ACTIVITY_FIELD,) if self.error_activity_s > 0.0 else ()))
         return tuple(self.base_env.observation_fields) + extra
 
     def _observation(self, base_obs: np.ndarray) -> np.ndarray:
         _extend_observation(base_obs, self._u_base, self.u_scale, self.channel == "none",
                             self._prev_a, self._d, self.ref_amplitude, self.ref_omega, self._obs)
+        n = len(self._obs) - (self._activity_slot >= 0)
         if self._log_error_slot >= 0:
-            self._obs[-1] = self._error_mean
+            self._obs[n - 1] = self._error_mean
+        if self._activity_slot >= 0:
+            self._obs[n] = min(self._activity[1], OBS_LIMIT)
         return self._obs.copy()
 
     def _update_error_mean(self, base_obs: np.ndarray) -> None:
         if self._log_error_slot >= 0:
             self._error_mean += (self.agent_period / self.error_mean_s) * (
                 float(base_obs[self._log_error_slot]) - self._error_mean)
+        if self._activity_slot >= 0:
+            g = self._activity
+            f = float(base_obs[self._activity_slot])
+            g[0] += (self.agent_period / self.error_activity_s) * (f - g[0])
+            g[1] += (self.agent_period / self.error_activity_window_s) * (
+                min(abs(g[0]), ACTIVITY_CAP) - g[1])
 
     def _reward_steps(self) -> tuple[int, int]:
         """The step indices (k_lo, k_hi) whose periods' rewards count: period k (ending at
@@ -279,15 +332,15 @@ class ResidualEnv(gym.Wrapper):
         self._prev_a = 0.0
         self._u_base = 0.0
         self._error_mean = 0.0
+        self._activity[:] = 0.0
         return self._observation(obs), info
 
     def step(self, action: Any):
         a = clip_unit(action_value(action))
         applied = a
-        if self.integral_prior_gain > 0.0:  # the loop on the feature the agent saw, as a float32
-            m = float(np.float32(self._error_mean))  # action of the action space (the loop's policy)
-            applied = clip_unit(self.residual_authority * a
-                                + float(np.float32(integral_action(self.integral_prior_gain, m))))
+        if self.integral_prior_gain > 0.0 or self.residual_gate is not None:
+            scale, loop = self.action_split()
+            applied = clip_unit(scale * a + loop)
         env = self.base_env
         c = env.core
         normals = env.block_normals(self.hold)
@@ -326,6 +379,44 @@ class ResidualEnv(gym.Wrapper):
 
 
 CHANNEL_CODE = {"voltage": 0, "reference": 1, "none": 2}
+
+
+def check_error_activity(tau_s: float, window_s: float, agent_period: float | None = None
+                         ) -> tuple[float, float]:
+    """(error_activity_s, error_activity_window_s) as floats: 0 (none) or at least the agent period
+    [s], and the window at least the agent period (at most 100 s each)."""
+    tau = check_range("error_activity_s", tau_s, 0.0, 100.0)
+    low = 0.0 if agent_period is None else agent_period
+    window = check_range("error_activity_window_s", window_s, max(low, 1e-6), 100.0)
+    if 0.0 < tau < low:
+        raise ValueError(f"error_activity_s = {tau_s!r} s is outside the allowed range: 0 (none) or at "
+                         f"least the agent period {low} s")
+    return tau, window
+
+
+def check_residual_gate(gate: Any, error_activity_s: float) -> tuple[float, float] | None:
+    """``residual_gate`` as None or (h_lo, h_hi) with 0 <= h_lo < h_hi <= OBS_LIMIT; it needs the
+    error-activity feature."""
+    if gate is None:
+        return None
+    if isinstance(gate, str) or not isinstance(gate, tuple | list) or len(gate) != 2:
+        raise ValueError(f"residual_gate = {gate!r} must be null or [h_lo, h_hi] with 0 <= h_lo < h_hi "
+                         f"<= {OBS_LIMIT}")
+    lo = check_range("residual_gate[0]", gate[0], 0.0, OBS_LIMIT)
+    hi = check_range("residual_gate[1]", gate[1], 0.0, OBS_LIMIT)
+    if not lo < hi:
+        raise ValueError(f"residual_gate = {list(gate)!r} needs h_lo < h_hi (allowed: 0 <= h_lo < h_hi "
+                         f"<= {OBS_LIMIT})")
+    if error_activity_s == 0.0:
+        raise ValueError(f"residual_gate = {list(gate)!r} acts on the error-activity feature: give "
+                         "error_activity_s > 0 as well")
+    return lo, hi
+
+
+def gate_weight(gate: tuple[float, float], h: float) -> float:
+    """The gate's w = clip((h - h_lo) / (h_hi - h_lo), 0, 1)."""
+    lo, hi = gate
+    return min(max((h - lo) / (hi - lo), 0.0), 1.0)
 
 
 @njit

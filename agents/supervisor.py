@@ -35,7 +35,6 @@ import numpy as np
 
 from agents.controller import ScriptedController, make_controller
 from agents.hyperparams import check_int
-from agents.integral_action import integral_action
 from agents.residual import CHANNEL_CODE, ResidualEnv, residual_block
 from hydro_env.core import N_NORMALS, N_OUT, O_MARGIN, STATUS_OK
 from hydro_env.disturbance import Disturbance
@@ -288,11 +287,7 @@ class Supervisor:
         if math.isfinite(a) and _far(meas, self._gate, self._margin):
             return 0.0, 0.0, math.inf, 0
         ctrl = self.controller
-        authority, loop = 1.0, 0.0
-        if env.integral_prior_gain > 0.0:  # as ResidualEnv.step computes the loop's part
-            authority = env.residual_authority
-            m = float(np.float32(env.error_mean))
-            loop = float(np.float32(integral_action(env.integral_prior_gain, m)))
+        authority, loop = env.action_split()  # as ResidualEnv.step applies a: clip(authority a + loop)
         ctx = (self._model_args, base.core.episode_args, self._pred, meas, ctrl.params, ctrl.state,
                ctrl.nominal, ctrl.held, env.block_settings, env.correction_state, self._cstate, self._held,
                self._dstate, self._normals, self._scratch, self._trace)

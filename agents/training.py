@@ -114,6 +114,9 @@ def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
     kw: dict[str, Any] = {"ref_filter_hz": config.reference_filter_hz, "error_mean_s": config.error_mean_s,
                           "integral_prior_gain": config.integral_prior_gain,
                           "residual_authority": config.residual_authority,
+                          "error_activity_s": config.error_activity_s,
+                          "error_activity_window_s": config.error_activity_window_s,
+                          "residual_gate": config.residual_gate,
                           "reward_window": config.reward_window, "reward_baseline": config.reward_baseline,
                           "action_penalty": config.action_penalty,
                           "reward_error_scales": config.reward_error_scales,
@@ -319,15 +322,18 @@ def check_compatible(config: RunConfig, env: ResidualEnv, scenario: str | None =
     constant, scenario or family, agent period)."""
     base = env.base_env
     fam = base.family.name if base.family is not None else None
+    hp = config.hyperparameters
     got = {"observation_fields": env.observation_fields,
            "observation_shape": tuple(env.observation_space.shape), "channel": env.channel,
            "error_mean_s": env.error_mean_s, "integral_prior_gain": env.integral_prior_gain,
            "residual_authority": env.residual_authority,
+           "error_activity": (env.error_activity_s, env.error_activity_window_s, env.residual_gate),
            "scenario": fam if fam is not None else base.scenario.name}
     want = {"observation_fields": config.observation_fields, "observation_shape": config.observation_shape,
             "channel": config.channel, "error_mean_s": config.hyperparameters.error_mean_s,
             "integral_prior_gain": config.hyperparameters.integral_prior_gain,
             "residual_authority": config.hyperparameters.residual_authority,
+            "error_activity": (hp.error_activity_s, hp.error_activity_window_s, hp.residual_gate),
             "scenario": config.family if config.family is not None else config.scenario}
     if config.channel != "none":
         got["base_controller"] = env.base_controller
