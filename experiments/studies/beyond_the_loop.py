@@ -1,0 +1,121 @@
+"""The learned rows of the leaderboard against the scripted integral loop, on the figures of issue 33.
+
+    python -m experiments.studies.beyond_the_loop [--board results/leaderboard/leaderboard.json]
+        [--rows NAME,NAME] [--out FILE.json]
+
+For each learned row of a leaderboard (its seeds' per-condition Az, as the board stores them) and
+each suite, against the row ``C1-AW + integral loop`` and against ``C1-AW`` on the same conditions
+and seeds:
+
+- the median Az, as the generalisation benchmark's summaries give it (the mean over training seeds of
+  each seed's median over the conditions) and as the board pools it (seeds x conditions), each over
+  the loop's median;
+- the win rate against the loop (the share of seed x condition pairs with a lower Az);
+- IQM and CVaR10 of Az (pooled, as the board computes them) over the loop's;
+- the bounds left: pairs where the row left the bounds and C1-AW did not;
+- the worst ratio to C1-AW over all pairs, and the number of pairs more than 10 % above it.
+
+Prints a Markdown table per suite and, with ``--out``, writes the figures as JSON. Reads only the
+board; the board's own command makes the scores (``python -m experiments.leaderboard``).
+
+The study of ``docs/beyond-the-loop.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+
+from agents import statistics as st
+from agents.cli_args import check_in_file, out_file_arg
+from hydro_env.atomic import atomic_write_json
+
+LOOP = "C1-AW + integral loop"
+BASE = "C1-AW"
+WORSE_BY = 0.10  # issue 33: no condition worse than C1-AW alone by more than this
+
+
+def _scores(row: dict[str, Any], suite: str) -> tuple[np.ndarray, np.ndarray]:
+    """(Az, violated) of a row on a suite as arrays of seeds x conditions."""
+    s = row["scores"][suite]
+    return np.asarray(s["Az"], dtype=float), np.asarray(s["violated"], dtype=bool)
+
+
+def against_the_loop(board: dict[str, Any], name: str, suite: str) -> dict[str, Any]:
+    """The figures of the module docstring for one learned row on one suite."""
+    rows = {r["name"]: r for r in board["rows"]}
+    for need in (name, LOOP, BASE):
+        if need not in rows:
+            raise ValueError(f"row {need!r} is not on the board (it has {sorted(rows)})")
+    az, viol = _scores(rows[name], suite)
+    loop, _ = _scores(rows[LOOP], suite)
+    base, base_viol = _scores(rows[BASE], suite)
+    if rows[name]["scores"][suite]["ids"] != rows[LOOP]["scores"][suite]["ids"]:
+        raise ValueError(f"{name!r} and {LOOP!r} hold different conditions of {suite}")
+    loop_median = float(np.median(loop))
+    iqm, cvar = st.iqm, st.cvar
+    ratio_base = az / base
+    return {
+        "row": name, "suite": suite, "seeds": int(az.shape[0]), "conditions": int(az.shape[1]),
+        "median_vs_loop_seed_mean": float(np.mean(np.median(az, axis=1)) / loop_median - 1),
+        "median_vs_loop_seed_range": [float(np.min(np.median(az, axis=1)) / loop_median - 1),
+                                      float(np.max(np.median(az, axis=1)) / loop_median - 1)],
+        "median_vs_loop_pooled": float(np.median(az) / loop_median - 1),
+        "win_rate_vs_loop": float(np.mean(az < loop)),
+        "win_rate_vs_loop_seed_range": [float(np.min(np.mean(az < loop, axis=1))),
+                                        float(np.max(np.mean(az < loop, axis=1)))],
+        "iqm_vs_loop": float(iqm(az.ravel()) / iqm(loop.ravel()) - 1),
+        "cvar10_vs_loop": float(cvar(az.ravel()) / cvar(loop.ravel()) - 1),
+        "bounds_left_where_base_inside": int(np.sum(viol & ~base_viol)),
+        "worst_ratio_to_base": float(np.max(ratio_base)),
+        "pairs_worse_than_base_by_10pct": int(np.sum(ratio_base > 1.0 + WORSE_BY)),
+        "pairs": int(az.size),
+    }
+
+
+def markdown(results: list[dict[str, Any]], suite: str) -> str:
+    lines = [f"| `{suite}` | median vs loop (seed mean [range]) | pooled median vs loop | win rate vs loop "
+             "[seed range] | IQM vs loop | CVaR10 vs loop | bounds left (C1-AW inside) | worst ratio to "
+             "C1-AW | pairs > 1.1 x C1-AW |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        if r["suite"] != suite:
+            continue
+        lo, hi = r["median_vs_loop_seed_range"]
+        wlo, whi = r["win_rate_vs_loop_seed_range"]
+        lines.append(
+            f"| {r['row']} | {100 * r['median_vs_loop_seed_mean']:+.1f} % "
+            f"[{100 * lo:+.1f}, {100 * hi:+.1f}] | {100 * r['median_vs_loop_pooled']:+.1f} % | "
+            f"{r['win_rate_vs_loop']:.2f} [{wlo:.2f}, {whi:.2f}] | "
+            f"{100 * r['iqm_vs_loop']:+.1f} % | {100 * r['cvar10_vs_loop']:+.1f} % | "
+            f"{r['bounds_left_where_base_inside']} of {r['pairs']} | {r['worst_ratio_to_base']:.2f} | "
+            f"{r['pairs_worse_than_base_by_10pct']} of {r['pairs']} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--board", default="results/leaderboard/leaderboard.json", help="a leaderboard.json")
+    ap.add_argument("--rows", default=None, help="learned rows, comma-separated (default: every learned row)")
+    # checked at parse time, before any work (agents.cli_args): a folder, or a path under a file, is refused
+    ap.add_argument("--out", type=out_file_arg, default=None, help="the JSON file to write")
+    a = ap.parse_args(argv)
+    try:
+        board = json.loads(check_in_file(a.board, option="--board").read_text())
+        names = (a.rows.split(",") if a.rows else
+                 [r["name"] for r in board["rows"] if r["kind"] == "learned"])
+        results = [against_the_loop(board, n, s) for s in board["suites"] for n in names]
+    except (OSError, KeyError, ValueError, json.JSONDecodeError) as e:
+        ap.error(str(e).splitlines()[0])
+    for s in board["suites"]:
+        print(markdown(results, s), end="\n\n")
+    if a.out is not None:
+        atomic_write_json(a.out, results)
+    return results
+
+
+if __name__ == "__main__":
+    main()
