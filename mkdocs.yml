@@ -55,6 +55,7 @@ nav:
       - Generalisation: generalization.md
       - Generalisation variants: generalization-variants.md
       - Safety supervisor: supervisor.md
+      - Beyond the loop: beyond-the-loop.md
   - Running:
       - Cluster: cluster.md
       - Speed: speed.md

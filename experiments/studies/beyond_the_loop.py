@@ -18,6 +18,15 @@ and seeds:
 Prints a Markdown table per suite and, with ``--out``, writes the figures as JSON. Reads only the
 board; the board's own command makes the scores (``python -m experiments.leaderboard``).
 
+    python -m experiments.studies.beyond_the_loop --validation results/B/runs/GROUP [...] [--out FILE]
+
+reads instead, for each run of each group on the loop, the held-out validation draws that chose its
+checkpoint (``selection.json``: the chosen model's Az and the loop's, a = 0, on the same draws) and
+splits them by the family each draw came from (the nominal ``example3-random``, the mismatched
+``mismatch-random``): per seed, the geometric mean of the agent's Az over the loop's on each, the
+win rate, and what an ideal gate would give (the nominal draws played by the loop, the others by
+the agent): the bound of any gate that only switches the residual off on the nominal plant.
+
 The study of ``docs/beyond-the-loop.md``.
 """
 
@@ -25,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -96,13 +106,72 @@ def markdown(results: list[dict[str, Any]], suite: str) -> str:
     return "\n".join(lines)
 
 
+def validation_split(group_dir: Path) -> dict[str, Any]:
+    """The validation figures of the module docstring for one group folder."""
+    from agents.selection import CheckpointSelection, validation_scenarios
+    from agents.training import RunConfig, read_selection
+
+    runs = (sorted(p for p in group_dir.iterdir() if (p / "config.json").is_file())
+            if group_dir.is_dir() else [])
+    if not runs:
+        raise ValueError(f"{str(group_dir)!r} holds no run folder: give a learned group's folder, such as "
+                         "results/generalization/runs/SAC-residual-ref-on-loop")
+    per_seed, nominal = [], None
+    for run in runs:
+        rec = read_selection(run)
+        config = RunConfig.read(run / "config.json")
+        if rec is None or config.hyperparameters.integral_prior_gain == 0.0:
+            raise ValueError(f"run {str(run)!r} has no selection.json or is not on the integral loop")
+        if nominal is None:
+            rule = CheckpointSelection(draws=len(rec["seeds"]), seed0=rec["seeds"][0])
+            nominal = np.array(["example3" in sc.name for sc in validation_scenarios(rec["family"], rule)])
+        loop = np.asarray(rec["zero_action"]["Az"], dtype=float)
+        agent = np.asarray(rec["candidates"][str(rec["chosen_step"])]["Az"], dtype=float)
+        log_r = np.log(agent / loop)
+        gated = np.where(nominal, 0.0, log_r)
+        per_seed.append({"seed": config.seed, "chosen_step": rec["chosen_step"],
+                         "geo_vs_loop": float(np.exp(log_r.mean()) - 1),
+                         "geo_vs_loop_nominal": float(np.exp(log_r[nominal].mean()) - 1),
+                         "geo_vs_loop_mismatch": float(np.exp(log_r[~nominal].mean()) - 1),
+                         "win_rate_vs_loop": float(np.mean(agent < loop)),
+                         "ideal_gate_geo_vs_loop": float(np.exp(gated.mean()) - 1),
+                         "ideal_gate_win_rate_bound": float(np.mean(~nominal & (agent < loop)))})
+    keys = [k for k in per_seed[0] if k not in ("seed", "chosen_step")]
+    return {"group": str(group_dir), "draws": int(len(nominal)), "nominal_draws": int(nominal.sum()),
+            "per_seed": per_seed, "mean": {k: float(np.mean([r[k] for r in per_seed])) for k in keys}}
+
+
+def validation_markdown(results: list[dict[str, Any]]) -> str:
+    lines = ["| group (seeds) | vs loop, geo mean | on the nominal draws | on the mismatched draws | "
+             "win rate | ideal gate, geo mean | ideal gate, win rate at most |",
+             "|---|---|---|---|---|---|---|"]
+    for r in results:
+        m = r["mean"]
+        lines.append(f"| {Path(r['group']).name} ({len(r['per_seed'])}) | {100 * m['geo_vs_loop']:+.1f} % | "
+                     f"{100 * m['geo_vs_loop_nominal']:+.1f} % | {100 * m['geo_vs_loop_mismatch']:+.1f} % | "
+                     f"{m['win_rate_vs_loop']:.2f} | {100 * m['ideal_gate_geo_vs_loop']:+.1f} % | "
+                     f"{m['ideal_gate_win_rate_bound']:.2f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--board", default="results/leaderboard/leaderboard.json", help="a leaderboard.json")
     ap.add_argument("--rows", default=None, help="learned rows, comma-separated (default: every learned row)")
+    ap.add_argument("--validation", nargs="+", type=Path, default=None,
+                    help="learned groups' folders on the loop: their validation draws instead of the board")
     # checked at parse time, before any work (agents.cli_args): a folder, or a path under a file, is refused
     ap.add_argument("--out", type=out_file_arg, default=None, help="the JSON file to write")
     a = ap.parse_args(argv)
+    if a.validation is not None:
+        try:
+            results = [validation_split(g) for g in a.validation]
+        except (OSError, KeyError, ValueError, json.JSONDecodeError) as e:
+            ap.error(str(e).splitlines()[0])
+        print(validation_markdown(results))
+        if a.out is not None:
+            atomic_write_json(a.out, results)
+        return results
     try:
         board = json.loads(check_in_file(a.board, option="--board").read_text())
         names = (a.rows.split(",") if a.rows else
