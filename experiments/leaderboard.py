@@ -11,8 +11,9 @@ condition's seed, by :func:`agents.evaluation.evaluate`):
   not a deployable row (kind ``oracle``: never the best scripted row);
 - the scripted integral loop on C1-AW (``C1-AW + integral loop``), with the gain, time constant and
   filter of the committed ``results/integral-loop/summary.json``;
-- every learned group of the committed main benchmark ``results/generalization`` (one row per group,
-  its seeds' selected models, each on its own residual env: :class:`agents.evaluation.RunEvaluator`);
+- every learned group of the committed benchmarks of :data:`BENCHMARKS` (the main benchmark
+  ``results/generalization`` and the variants that entered the board; one row per group, its
+  seeds' selected models, each on its own residual env: :class:`agents.evaluation.RunEvaluator`);
 - ``--add NAME=SPEC`` (repeatable): SPEC is ``package.module:function`` (a callable ``act(obs) ->
   action`` on HydroServo-v0's full observation), a model ``.zip`` (SB3/SBX, the same observation),
   a run folder, or a registered controller name. Each is tried on one condition before any work,
@@ -73,6 +74,9 @@ REFERENCE = "C1-AW"
 LOOP_NAME = "C1-AW + integral loop"
 LOOP_SUMMARY = ROOT / "results" / "integral-loop" / "summary.json"
 BENCHMARK = ROOT / "results" / "generalization"
+# the committed generalisation benchmarks whose learned groups are rows: the main one, then each
+# variant that entered the board (one entry each; docs/beyond-the-loop.md for the second)
+BENCHMARKS = (BENCHMARK, ROOT / "results" / "generalization-loop-activity")
 COMMITTED = ROOT / "results" / "leaderboard" / "leaderboard.json"
 RANK_ON = "iqm_Az"
 INTERVAL_STATS = {"median_Az": "median", "iqm_Az": "iqm", "mean_Az": "mean", "cvar10_Az": "cvar10"}
@@ -100,13 +104,14 @@ def loop_row() -> dict[str, Any]:
 
 
 def learned_rows() -> list[dict[str, Any]]:
-    """One row per group of the committed main benchmark, its runs in seed order."""
-    summary = json.loads((BENCHMARK / "summary.json").read_text())
+    """One row per group of each benchmark of :data:`BENCHMARKS`, its runs in seed order."""
     rows = []
-    for group, runs in summary["runs"].items():
-        dirs = [str((BENCHMARK / r).relative_to(ROOT)) for r in runs]
-        rows.append({"name": group, "kind": "learned", "spec": str(BENCHMARK.relative_to(ROOT)),
-                     "runs": dirs, "training": training_cost(dirs)})
+    for bench in BENCHMARKS:
+        summary = json.loads((bench / "summary.json").read_text())
+        for group, runs in summary["runs"].items():
+            dirs = [str((bench / r).relative_to(ROOT)) for r in runs]
+            rows.append({"name": group, "kind": "learned", "spec": str(bench.relative_to(ROOT)),
+                         "runs": dirs, "training": training_cost(dirs)})
     # the same agents under the safety supervisor (agents.supervisor, its default settings)
     rows += [{**r, "name": f"{r['name']}{SUPERVISED}", "supervised": True} for r in list(rows)]
     return rows

@@ -180,3 +180,18 @@ def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path):
         (m,) = RunEvaluator(ROOT / row["runs"][0], supervisor=True).evaluate(sc, [int(c["seed"])])
         assert row["scores"][suite]["Az"][0] == [m["Az"]]
         assert row["scores"][suite]["intervention_rate"][0] == [m["intervention_rate"]]
+
+
+def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_twins():
+    """lb.BENCHMARKS is the one table of learned sources: each group of each committed summary is a
+    row with that benchmark as its spec and its runs, and has its supervised twin."""
+    rows = {r["name"]: r for r in lb.learned_rows()}
+    expected = 0
+    for bench in lb.BENCHMARKS:
+        for group, runs in json.loads((bench / "summary.json").read_text())["runs"].items():
+            row = rows[group]
+            assert row["spec"] == str(bench.relative_to(ROOT)) and len(row["runs"]) == len(runs)
+            assert all((ROOT / d / "config.json").is_file() for d in row["runs"])
+            assert rows[f"{group}{lb.SUPERVISED}"].get("supervised") is True
+            expected += 2
+    assert len(rows) == expected and len(lb.BENCHMARKS) == len(set(lb.BENCHMARKS))
