@@ -13,7 +13,8 @@ and seeds:
 - the win rate against the loop (the share of seed x condition pairs with a lower Az);
 - IQM and CVaR10 of Az (pooled, as the board computes them) over the loop's;
 - the bounds left: pairs where the row left the bounds and C1-AW did not;
-- the worst ratio to C1-AW over all pairs, and the number of pairs more than 10 % above it.
+- the worst ratio to C1-AW over all pairs (and its condition and seed), and the number of pairs
+  more than 10 % above it; the same count for the loop itself, per condition.
 
 Prints a Markdown table per suite and, with ``--out``, writes the figures as JSON. Reads only the
 board; the board's own command makes the scores (``python -m experiments.leaderboard``).
@@ -68,6 +69,7 @@ def against_the_loop(board: dict[str, Any], name: str, suite: str) -> dict[str, 
     loop_median = float(np.median(loop))
     iqm, cvar = st.iqm, st.cvar
     ratio_base = az / base
+    seed, cond = np.unravel_index(int(np.argmax(ratio_base)), ratio_base.shape)
     return {
         "row": name, "suite": suite, "seeds": int(az.shape[0]), "conditions": int(az.shape[1]),
         "median_vs_loop_seed_mean": float(np.mean(np.median(az, axis=1)) / loop_median - 1),
@@ -81,7 +83,11 @@ def against_the_loop(board: dict[str, Any], name: str, suite: str) -> dict[str, 
         "cvar10_vs_loop": float(cvar(az.ravel()) / cvar(loop.ravel()) - 1),
         "bounds_left_where_base_inside": int(np.sum(viol & ~base_viol)),
         "worst_ratio_to_base": float(np.max(ratio_base)),
+        "worst_pair": {"condition": rows[name]["scores"][suite]["ids"][int(cond)], "seed_index": int(seed),
+                       "Az": float(az[seed, cond]), "base_Az": float(base[0, cond]),
+                       "loop_Az": float(loop[0, cond])},
         "pairs_worse_than_base_by_10pct": int(np.sum(ratio_base > 1.0 + WORSE_BY)),
+        "loop_conditions_worse_than_base_by_10pct": int(np.sum(loop / base > 1.0 + WORSE_BY)),
         "pairs": int(az.size),
     }
 
