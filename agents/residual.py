@@ -199,7 +199,7 @@ class ResidualEnv(gym.Wrapper):
         if self.error_activity_s > 0.0 and "log_error" not in base.observation_fields:
             raise ValueError("error_activity_s needs the env's log_error feature")
         self._activity_slot = base.observation_fields.index("log_error") if self.error_activity_s > 0 else -1
-        self._activity = np.zeros(2)  # (g, h): the fast mean of the log-error and h, the mean of |g|
+        self._activity = np.zeros(2)  # (g, h): the fast mean of the log-error, the mean of min(|g|, cap)
         self.residual_gate = check_residual_gate(residual_gate, self.error_activity_s)
         self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
         self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
@@ -274,8 +274,8 @@ class ResidualEnv(gym.Wrapper):
 
     @property
     def observation_fields(self) -> tuple[str, ...]:
-        """The names of the observation's slots: the env's, then :data:`EXTRA_FIELDS` (and
-        ``"error_mean"`` with ``error_mean_s`` > 0)."""
+        """The names of the observation's slots: the env's, then :data:`EXTRA_FIELDS` (then
+        ``"error_mean"`` with ``error_mean_s`` > 0 and ``"error_activity"`` with ``error_activity_s`` > 0)."""
         extra = (EXTRA_FIELDS + ((ERROR_MEAN_FIELD,) if self.error_mean_s > 0.0 else ())
                  + ((ERROR_ACTIVITY_FIELD,) if self.error_activity_s > 0.0 else ()))
         return tuple(self.base_env.observation_fields) + extra
