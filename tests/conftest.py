@@ -39,9 +39,12 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:  # inherited by the workers an
     _cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hydroservo" / "jax"
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(_cache)
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # SBX's functions take 0.1-3 s each
-# the shared runs (session fixtures below, module fixtures of test_generalization) and about how many
-# seconds each takes to make on an idle 2-core machine (for the order of the work, below)
-SHARED_RUNS = {"reproduction": 14.0, "quick_benchmark": 15.0, "tiny_benchmark": 12.0, "family_run": 1.0}
+# the shared runs (session fixtures below; module fixtures of test_generalization, test_damaged_inputs,
+# test_selection and test_policy_file) and about how many seconds each takes to make on an idle
+# 2-core machine (for the order of the work, below). A module fixture whose tests were split between
+# the two workers was made in both (snap_run, tiny_run: 2-4 s each)
+SHARED_RUNS = {"reproduction": 14.0, "quick_benchmark": 15.0, "tiny_benchmark": 12.0, "family_run": 1.0,
+               "snap_run": 2.0, "tiny_run": 3.0}
 WARMUP = "HYDROSERVO_TEST_WARMUP"  # the warm-up's "done" file, for the xdist workers
 WARMUP_SCRIPT = """
 import sys

@@ -5,10 +5,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +14,7 @@ import pytest
 from agents.residual import make_residual_env
 from hydro_env import suites
 from hydro_env.measurement import M_V
+from tests.cli_process import run_cli
 
 
 # ----------------------------------------------------------------------------- item 9: frozen suites
@@ -209,19 +207,17 @@ def test_config_json_names_each_observation_field_once_and_old_runs_keep_their_i
 @pytest.mark.costly(6)
 def test_the_stale_temporary_notice_is_one_line(tmp_path):
     """Item 11: the notice is printed once, on one line (not the warning and its source line); the
-    CLI in a process of its own, so that pytest's warning capture does not hide what a user sees."""
+    CLI in a process of its own (tests.cli_process), so that pytest's warning capture does not hide
+    what a user sees."""
     from agents.training import train
 
     out = tmp_path / "run"
     train("sac-residual", "example3", 200, 0, out, checkpoint_every=100, stop_at=100, progress_bar=False,
           scenario_overrides=SHORT)  # interrupted at step 100
     (out / ".model.zip.k2j3.tmp").write_bytes(b"half a file")
-    root = Path(__file__).resolve().parents[1]
-    proc = subprocess.run([sys.executable, "-m", "experiments.train", *SHORT_ARGS, "--out", str(out),
-                           "--timesteps", "200", "--checkpoint-every", "100", "--resume"],
-                          cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("experiments.train", [*SHORT_ARGS, "--out", str(out), "--timesteps", "200",
+                                         "--checkpoint-every", "100", "--resume"], tmp_path / "logs")
+    assert proc.poll() == 0, proc.stderr
     err = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     notices = [ln for ln in err if ".model.zip.k2j3.tmp" in ln]
     assert len(notices) == 1 and ": warning: removed " in notices[0], err

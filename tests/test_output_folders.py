@@ -22,6 +22,7 @@ from agents.output_folder import (
     read_owner,
     remove_stale_temporaries,
 )
+from tests.cli_process import CliProcess, run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -232,17 +233,18 @@ TRAIN = ["--agent", "sac-residual", "--scenario", "example3", "--no-progress",
          "--set", "learning_starts=50", "--set", "batch_size=32"]
 
 
-def _train_process(out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "experiments.train", *TRAIN, "--out", str(out), *extra],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _train_process(out: Path, *extra: str) -> CliProcess:
+    """``python -m experiments.train`` in a process of its own (tests.cli_process: forked with the
+    heavy imports done, so the lock is reached in milliseconds instead of after 2.5 CPU-s)."""
+    return CliProcess("experiments.train", [*TRAIN, "--out", str(out), *extra], out.parent / "logs")
 
 
-def _wait_until_held(out: Path, proc: subprocess.Popen) -> None:
+def _wait_until_held(out: Path, proc: CliProcess) -> None:
     deadline = time.monotonic() + 180
     while held_by(out) != proc.pid:
-        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert proc.poll() is None, proc.stderr
         assert time.monotonic() < deadline, "the training process never took the folder's lock"
-        time.sleep(0.1)
+        time.sleep(0.02)
 
 
 @pytest.mark.costly(20)
@@ -255,15 +257,13 @@ def test_two_resumes_of_one_run_at_once_the_second_is_refused_and_a_killed_run_r
     first = _train_process(d, "--resume", "--timesteps", "1000000", "--checkpoint-every", "0")
     try:
         _wait_until_held(d, first)
-        second = subprocess.run([sys.executable, "-m", "experiments.train", *TRAIN, "--out", str(d),
-                                 "--resume", "--timesteps", "1000000"], cwd=ROOT, capture_output=True,
-                                text=True, timeout=300)
-        assert second.returncode == 2
+        second = run_cli("experiments.train", [*TRAIN, "--out", str(d), "--resume", "--timesteps", "1000000"],
+                         tmp_path / "logs")
+        assert second.poll() == 2
         assert f"in use by process {first.pid}" in second.stderr
         assert len(second.stderr.strip().splitlines()) == 1, second.stderr
     finally:
-        os.kill(first.pid, signal.SIGKILL)
-        first.communicate()
+        first.kill()
     train_cli.main([*TRAIN, "--out", str(d), "--resume", "--timesteps", "300"])  # no stale lock
     rows = (d / "monitor.csv").read_text().splitlines()[2:]
     assert len(rows) == 3 and sum(int(r.split(",")[1]) for r in rows) == 300  # 100-step episodes, once each
@@ -280,14 +280,12 @@ def test_two_fresh_runs_into_one_folder_at_once_one_is_refused_with_the_others_p
             time.sleep(0.1)
         loser = next(p for p in procs if p.poll() is not None)
         winner = next(p for p in procs if p is not loser)
-        err = loser.stderr.read()
-        assert loser.returncode == 2 and winner.poll() is None, err
+        err = loser.stderr
+        assert loser.poll() == 2 and winner.poll() is None, err
         assert f"in use by process {winner.pid}" in err
     finally:
         for p in procs:
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGKILL)
-            p.communicate()
+            p.kill()
 
 
 def _evaluation_folders(tmp_path):

@@ -5,11 +5,7 @@ bad budgets refused with the file or field named (issue 15)."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -18,6 +14,7 @@ import pytest
 from agents.training import RunFileError, latest_checkpoint, load_agent, make_training_env, train
 from experiments import benchmark
 from experiments import train as train_cli
+from tests.cli_process import CliProcess
 
 SHORT = {"duration": 1.0, "steady_window": (0.5, 1.0)}  # 100 agent steps per episode
 FAST = {"learning_starts": 50, "actor_delay": 0, "batch_size": 32, "buffer_size": 5_000}
@@ -189,7 +186,7 @@ def test_kill_and_resume_in_a_folder_with_an_older_runs_checkpoints(tmp_path, ca
     folder; a seed-1 run there must refuse without --overwrite; with it, it is SIGKILLed after its
     first checkpoint (200) once an episode after it is logged, and the older run's checkpoint (a
     newer step, 300) is put back; --resume must then finish the seed-1 run with a consistent log.
-    Only the killed run is a subprocess (each start costs torch's import)."""
+    Only the killed run is a process of its own (tests.cli_process: forked with torch imported)."""
     out, old = tmp_path / "run", tmp_path / "old"
     args = ["--agent", "sac-residual", "--no-progress", *[f"--set={k}={v}" for k, v in FAST.items()],
             "--scenario-set", "duration=1.0", "--scenario-set", "steady_window=[0.5, 1.0]"]
@@ -200,9 +197,7 @@ def test_kill_and_resume_in_a_folder_with_an_older_runs_checkpoints(tmp_path, ca
     with pytest.raises(SystemExit) as refused:
         train_cli.main(new)
     assert refused.value.code == 2 and "--overwrite" in capsys.readouterr().err
-    proc = subprocess.Popen([sys.executable, "-m", "experiments.train", *new, "--overwrite"],
-                            env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = CliProcess("experiments.train", [*new, "--overwrite"], tmp_path / "logs")
     record, log = out / "checkpoints" / "checkpoint_200.json", out / "monitor.csv"
 
     def logged_past_checkpoint() -> bool:
@@ -214,8 +209,7 @@ def test_kill_and_resume_in_a_folder_with_an_older_runs_checkpoints(tmp_path, ca
     deadline = time.monotonic() + 240
     while not logged_past_checkpoint() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(timeout=30)
+    proc.kill()
     assert logged_past_checkpoint() and not (out / "model.zip").exists(), "not killed in time"
     assert latest_checkpoint(out / "checkpoints")[0] == 200
     assert sum(r["l"] for r in _monitor_rows(log)) > 200  # episodes past the checkpoint: rolled back
