@@ -15,6 +15,7 @@ import itertools
 import os
 import runpy
 import sys
+import time
 from multiprocessing.process import BaseProcess
 from pathlib import Path
 
@@ -23,29 +24,35 @@ from agents.job_backend import pool_context
 _COUNT = itertools.count()  # each child's log files get a name of their own
 
 
-def _run_module(module: str, argv: list[str], stdout: str, stderr: str) -> None:
+def _run(module: str | None, code: str | None, argv: list[str], stdout: str, stderr: str) -> None:
     """The child: both streams to their files (file descriptors too, for what writes below Python),
-    then the module as ``__main__``; its SystemExit code is the process's exit code."""
+    then the module as ``__main__`` (or the code, as ``python -c`` runs it); its SystemExit code is
+    the process's exit code."""
     for fd, path in ((1, stdout), (2, stderr)):
         f = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         os.dup2(f, fd)
         os.close(f)
     sys.stdout = open(1, "w", buffering=1, closefd=False)
     sys.stderr = open(2, "w", buffering=1, closefd=False)
+    if code is not None:
+        sys.argv = ["-c", *argv]
+        exec(compile(code, "<string>", "exec"), {"__name__": "__main__"})
+        return
+    assert module is not None
     sys.argv = [module, *argv]
     runpy.run_module(module, run_name="__main__", alter_sys=True)
 
 
 class CliProcess:
-    """``python -m MODULE ARGV`` as a child process: ``pid``, ``poll()``, ``wait()``, ``kill()``, and
-    ``stdout`` / ``stderr`` (the text written so far)."""
+    """``python -m MODULE ARGV`` (or, with ``code``, ``python -c CODE ARGV``) as a child process:
+    ``pid``, ``poll()``, ``wait()``, ``kill()``, and ``stdout`` / ``stderr`` (the text written so far)."""
 
-    def __init__(self, module: str, argv: list[str], logs: Path) -> None:
+    def __init__(self, module: str | None, argv: list[str], logs: Path, *, code: str | None = None) -> None:
         logs.mkdir(parents=True, exist_ok=True)
-        stem = f"{module}.{os.getpid()}.{next(_COUNT)}"
+        stem = f"{module or 'c'}.{os.getpid()}.{next(_COUNT)}"
         self._out, self._err = logs / f"{stem}.out", logs / f"{stem}.err"
         self._proc: BaseProcess = pool_context().Process(
-            target=_run_module, args=(module, list(argv), str(self._out), str(self._err)))
+            target=_run, args=(module, code, list(argv), str(self._out), str(self._err)))
         self._proc.start()
         assert self._proc.pid is not None
         self.pid: int = self._proc.pid
@@ -72,11 +79,21 @@ class CliProcess:
     def stderr(self) -> str:
         return self._err.read_text() if self._err.exists() else ""
 
+    def wait_for_output(self, line: str, timeout: float = 120) -> None:
+        """Until the child has printed ``line`` on its stdout (it must not end before)."""
+        deadline = time.monotonic() + timeout
+        while line not in self.stdout.splitlines():
+            assert self.poll() is None, f"ended with {self.poll()} before printing {line!r}: {self.stderr}"
+            assert time.monotonic() < deadline, f"did not print {line!r} within {timeout} s"
+            time.sleep(0.01)
 
-def run_cli(module: str, argv: list[str], logs: Path, timeout: float = 300) -> CliProcess:
-    """Run ``python -m MODULE ARGV`` to its end (killed after ``timeout`` s) and return it."""
-    p = CliProcess(module, argv, logs)
+
+def run_cli(module: str | None, argv: list[str], logs: Path, timeout: float = 300, *,
+            code: str | None = None) -> CliProcess:
+    """Run ``python -m MODULE ARGV`` (or ``python -c CODE ARGV``) to its end (killed after ``timeout``
+    s) and return it."""
+    p = CliProcess(module, argv, logs, code=code)
     if p.wait(timeout) is None:
         p.kill()
-        raise TimeoutError(f"python -m {module} {' '.join(argv)} ran past {timeout} s")
+        raise TimeoutError(f"python {module or '-c'} {' '.join(argv)} ran past {timeout} s")
     return p

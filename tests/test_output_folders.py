@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -46,17 +43,16 @@ except OutputFolderError as e:
 """
 
 
-def _start_holder(folder: Path) -> subprocess.Popen:
-    p = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], cwd=ROOT, stdout=subprocess.PIPE,
-                         text=True)
-    assert p.stdout is not None
-    assert p.stdout.readline().strip() == "held"
+# the holders and claimers are processes of their own, forked from the pool's fork server
+# (tests.cli_process: 1 CPU-s of imports less per process than `python -c`)
+def _start_holder(folder: Path) -> CliProcess:
+    p = CliProcess(None, [str(folder)], folder.parent / "logs", code=HOLDER)
+    p.wait_for_output("held")
     return p
 
 
-def _claim_in_subprocess(folder: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", CLAIM, str(folder)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
+def _claim_in_subprocess(folder: Path) -> CliProcess:
+    return run_cli(None, [str(folder)], folder.parent / "logs", 120, code=CLAIM)
 
 
 @pytest.mark.costly(8)
@@ -65,19 +61,18 @@ def test_a_second_process_is_refused_with_the_holders_pid_and_a_killed_holder_le
     holder = _start_holder(d)
     try:
         second = _claim_in_subprocess(d)
-        assert second.returncode == 2, second.stdout + second.stderr
+        assert second.poll() == 2, second.stdout + second.stderr
         assert f"in use by process {holder.pid}" in second.stdout
         assert len(second.stdout.strip().splitlines()) == 1
         assert held_by(d) == holder.pid
         with pytest.raises(FolderLockedError, match=str(holder.pid)):  # in this process too
             claim_folder(d, "holder-job", {"n": 1})
     finally:
-        os.kill(holder.pid, signal.SIGKILL)
-        holder.wait()
+        holder.kill()
     assert (d / LOCK_FILE).exists()  # the killed holder's lock file stays; its lock does not
     assert held_by(d) is None
     third = _claim_in_subprocess(d)
-    assert third.returncode == 0, third.stdout + third.stderr
+    assert third.poll() == 0, third.stdout + third.stderr
     assert third.stdout.strip() == "claimed"
 
 
@@ -209,8 +204,7 @@ def test_a_killed_writers_temporary_is_no_obstacle_in_a_legacy_folder(tmp_path):
 
 def test_two_fresh_starts_at_once_one_is_refused(tmp_path):
     d = tmp_path / "out"
-    procs = [subprocess.Popen([sys.executable, "-c", HOLDER, str(d)], cwd=ROOT, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    procs = [CliProcess(None, [str(d)], tmp_path / "logs", code=HOLDER) for _ in range(2)]
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and all(p.poll() is None for p in procs):
@@ -218,13 +212,11 @@ def test_two_fresh_starts_at_once_one_is_refused(tmp_path):
         alive = [p for p in procs if p.poll() is None]
         assert len(alive) == 1
         loser = next(p for p in procs if p.poll() is not None)
-        assert loser.returncode != 0
-        assert f"in use by process {alive[0].pid}" in loser.stderr.read()
+        assert loser.poll() != 0
+        assert f"in use by process {alive[0].pid}" in loser.stderr
     finally:
         for p in procs:
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGKILL)
-            p.wait()
+            p.kill()
 
 
 # ----------------------------------------------------------------------------- train's run folders
