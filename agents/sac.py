@@ -133,6 +133,15 @@ def agent_config(agent: str, sections: dict[str, dict[str, Any]] | None = None,
     return kind.config_class.from_dict(values)
 
 
+def loop_config(base: str, tau_s: float, filter_hz: float, **overrides: Any) -> SACConfig:
+    """The reference residual's environment that the scripted integral loop (agents.integral_action)
+    runs on: the deployable observation, base controller ``base``, the error-history feature over
+    ``tau_s`` [s] and the correction's filter at ``filter_hz`` [Hz]; ``overrides`` add to it."""
+    return agent_config("sac-residual-ref", overrides={
+        "observation": "deployable", "base_controller": base, "error_mean_s": tau_s,
+        "reference_filter_hz": filter_hz, **overrides})
+
+
 def make_agent(kind: str, env: gym.Env, seed: int, config: SACConfig | None = None,
                tensorboard_log: str | None = None, verbose: int = 0) -> BaseAlgorithm:
     """A new model of agent ``kind`` (see AGENT_KINDS) on the backend ``config.algo``, with every

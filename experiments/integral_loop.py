@@ -32,7 +32,7 @@ from agents.cli_args import OutPathError, check_out_dir
 from agents.evaluation import evaluate_policy
 from agents.integral_action import IntegralLoop
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
-from agents.sac import agent_config
+from agents.sac import loop_config
 from agents.suite_evaluation import EVAL_SEED0, aggregate_one, condition_result
 from agents.training import residual_env
 from hydro_env.atomic import atomic_write_json, atomic_write_text
@@ -45,13 +45,6 @@ SUITES = ("envelope-v0", "envelope-ood-v0")
 FIXED = ("mismatch", "example3")
 BASE = "C1-AW"
 NAME = "C1-AW + integral loop"
-
-
-def loop_config(tau_s: float, filter_hz: float):
-    """The learned reference residual's configuration with the error-history feature."""
-    return agent_config("sac-residual-ref", overrides={
-        "observation": "deployable", "base_controller": BASE, "error_mean_s": tau_s,
-        "reference_filter_hz": filter_hz})
 
 
 def _pair(env, gain: float, seeds: list[int]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
@@ -158,7 +151,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ap.error(f"--suite-limit = {a.suite_limit}: allowed an integer >= 1")
     try:
         out = check_out_dir(a.out, option="--out", create=False)  # made once the results are there
-        cfg = loop_config(a.tau, a.filter_hz)
+        cfg = loop_config(BASE, a.tau, a.filter_hz)
         for g in a.gains:  # validated before any work
             IntegralLoop(g)
         owner = Owner("integral_loop", {"gains": a.gains, "tune_draws": a.tune_draws, "tau": a.tau,

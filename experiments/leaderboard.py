@@ -153,12 +153,10 @@ def user_row(name: str, spec: str) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- jobs
 def _policy(job: dict[str, Any]) -> Any:
     if job["kind"] == "loop":
-        from agents.sac import agent_config
+        from agents.sac import loop_config
 
         lp = job["loop"]
-        cfg = agent_config("sac-residual-ref", overrides={
-            "observation": "deployable", "base_controller": lp["base"], "error_mean_s": lp["tau_s"],
-            "reference_filter_hz": lp["filter_hz"]})  # experiments.integral_loop's environment
+        cfg = loop_config(lp["base"], lp["tau_s"], lp["filter_hz"])  # experiments.integral_loop's env
         return ResidualAgent(make_policy=IntegralLoop(lp["gain"]).policy, config=cfg)
     if job["kind"] == "learned":
         return str(ROOT / job["run_dir"])

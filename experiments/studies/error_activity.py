@@ -28,7 +28,7 @@ import numpy as np
 from agents.cli_args import int_arg, out_file_arg
 from agents.integral_action import IntegralLoop
 from agents.residual import ERROR_ACTIVITY_FIELD
-from agents.sac import agent_config
+from agents.sac import loop_config
 from agents.training import residual_env
 from hydro_env.atomic import atomic_write_json
 
@@ -71,10 +71,8 @@ def draw_figures(env: Any, act: Any, seed: int) -> dict[str, Any]:
 
 def study(draws: int) -> dict[str, Any]:
     loop = json.loads(open(LOOP_SUMMARY, encoding="utf-8").read())
-    cfg = agent_config("sac-residual-ref", overrides={
-        "observation": "deployable", "base_controller": loop["base"], "error_mean_s": loop["meta"]["tau_s"],
-        "reference_filter_hz": loop["meta"]["filter_hz"], "error_activity_s": 0.05,
-        "error_activity_window_s": 0.5})
+    cfg = loop_config(loop["base"], loop["meta"]["tau_s"], loop["meta"]["filter_hz"],
+                      error_activity_s=0.05, error_activity_window_s=0.5)
     env = residual_env("sac-residual-ref", None, cfg, family=FAMILY)
     act = IntegralLoop(float(loop["gain"])).policy(env)
     rows = [draw_figures(env, act, SEED0 + i) for i in range(draws)]
