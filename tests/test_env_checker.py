@@ -36,6 +36,7 @@ def test_sb3_checker(name):
 
 def test_gymnasium_checker_with_rendering():
     env = gym.make("HydroServo-v0", scenario="example3", render_mode="rgb_array", duration=0.05)
+    gc.collect()  # an earlier test's leaked file would otherwise warn in here, when collected
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gym_check_env(env.unwrapped)

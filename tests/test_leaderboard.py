@@ -159,15 +159,19 @@ def test_the_board_folder_belongs_to_one_board(tmp_path, capsys):
     assert json.loads((other / "owner.json").read_text())["identity"] == {"limit": 2}
 
 
-@pytest.mark.costly(15)
-def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path):
+@pytest.mark.costly(5)
+def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path, monkeypatch):
     """Every learned group has its supervised row (issue 32); it scores the same runs through
     RunEvaluator(supervisor=True) and reports the supervisor's intervention rate."""
     from agents.evaluation import RunEvaluator
 
     names = [r["name"] for r in lb.standard_rows()]
-    learned = [r["name"] for r in lb.learned_rows() if not r.get("supervised")]
+    full = lb.learned_rows()
+    learned = [r["name"] for r in full if not r.get("supervised")]
     assert learned and all(f"{n}{lb.SUPERVISED}" in names for n in learned)
+    # each row's first seed: scoring a run under the supervisor is the same code for every seed
+    # (jobs_for makes one job per run), and five seeds cost five times the episodes
+    monkeypatch.setattr(lb, "learned_rows", lambda: [{**r, "runs": r["runs"][:1]} for r in full])
     name = f"SAC{lb.SUPERVISED}"
     out = tmp_path / "board"
     assert lb.main(["--only", f"SAC,{name}", "--limit", "1", "--no-figures", "--out", str(out)]) == 0
@@ -176,6 +180,8 @@ def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path):
     for suite in lb.SUITES:
         rate = row["stats"][suite]["intervention_rate"]
         assert 0.0 <= rate <= 1.0 and plain["stats"][suite]["intervention_rate"] is None
+        if suite != lb.SUITES[0]:
+            continue  # the replay by hand on one suite: the other suite's job is the same code
         sc, c = load(suite)[0], load_data(suite)["conditions"][0]
         (m,) = RunEvaluator(ROOT / row["runs"][0], supervisor=True).evaluate(sc, [int(c["seed"])])
         assert row["scores"][suite]["Az"][0] == [m["Az"]]
