@@ -159,7 +159,7 @@ def test_the_board_folder_belongs_to_one_board(tmp_path, capsys):
     assert json.loads((other / "owner.json").read_text())["identity"] == {"limit": 2}
 
 
-@pytest.mark.costly(5)
+@pytest.mark.costly(10)
 def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path, monkeypatch):
     """Every learned group has its supervised row (issue 32); it scores the same runs through
     RunEvaluator(supervisor=True) and reports the supervisor's intervention rate."""
