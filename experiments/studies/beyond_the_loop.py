@@ -1,11 +1,11 @@
-"""The learned rows of the leaderboard against the scripted integral loop, on the figures of issue 33.
+"""The leaderboard's rows against the scripted integral loop, on the figures of issue 33.
 
     python -m experiments.studies.beyond_the_loop [--board results/leaderboard/leaderboard.json]
         [--rows NAME,NAME] [--out FILE.json]
 
-For each learned row of a leaderboard (its seeds' per-condition Az, as the board stores them) and
-each suite, against the row ``C1-AW + integral loop`` and against ``C1-AW`` on the same conditions
-and seeds:
+For each row of a leaderboard (by default every learned row; a scripted row such as MPC enters as
+one seed), from its seeds' per-condition Az as the board stores them, and each suite, against the
+row ``C1-AW + integral loop`` and against ``C1-AW`` on the same conditions and seeds:
 
 - the median Az, as the generalisation benchmark's summaries give it (the mean over training seeds of
   each seed's median over the conditions) and as the board pools it (seeds x conditions), each over
@@ -56,7 +56,7 @@ def _scores(row: dict[str, Any], suite: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def against_the_loop(board: dict[str, Any], name: str, suite: str) -> dict[str, Any]:
-    """The figures of the module docstring for one learned row on one suite."""
+    """The figures of the module docstring for one row on one suite."""
     rows = {r["name"]: r for r in board["rows"]}
     for need in (name, LOOP, BASE):
         if need not in rows:
@@ -163,7 +163,7 @@ def validation_markdown(results: list[dict[str, Any]]) -> str:
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--board", default="results/leaderboard/leaderboard.json", help="a leaderboard.json")
-    ap.add_argument("--rows", default=None, help="learned rows, comma-separated (default: every learned row)")
+    ap.add_argument("--rows", default=None, help="rows, comma-separated (default: every learned row)")
     ap.add_argument("--validation", nargs="+", type=Path, default=None,
                     help="learned groups' folders on the loop: their validation draws instead of the board")
     # checked at parse time, before any work (agents.cli_args): a folder, or a path under a file, is refused
