@@ -247,6 +247,15 @@ class ClaimedFolder:
             finally:
                 os.close(fd)
 
+    def record(self, identity: dict[str, Any]) -> None:
+        """Record a new identity for the held folder's job (``owner.json``), for a job whose
+        configuration grew on a resume in a way that keeps every result it holds (the generalisation
+        benchmark's seeds); refused once the lock is given back."""
+        if self._fd is None:
+            raise OutputFolderError(f"{self.path}: the lock was given back; claim the folder again")
+        self.owner = Owner(self.owner.job, identity)
+        atomic_write_json(self.path / OWNER_FILE, self.owner.to_dict())
+
     def __enter__(self) -> ClaimedFolder:
         return self
 

@@ -285,6 +285,19 @@ class GeneralizationConfig:
         return [EVAL_SEED0 + i for i in range(self.fixed_eval_seeds)]
 
 
+def seeds_grow(stored: dict[str, Any], new: dict[str, Any]) -> bool:
+    """Whether ``new`` is the ``stored`` specification with more seeds in some learned groups and
+    nothing else changed: each run's job depends on its own seed only, so the finished ones stay."""
+    if stored == new or len(stored.get("learned", ())) != len(new.get("learned", ())):
+        return False
+    grown = json.loads(json.dumps(stored))
+    for g, n in zip(grown["learned"], new["learned"]):
+        if n.get("seeds", 0) < g.get("seeds", 0):
+            return False
+        g["seeds"] = n.get("seeds")
+    return grown == new
+
+
 # ----------------------------------------------------------------------------- jobs
 def make_jobs(cfg: GeneralizationConfig, out: Path) -> list[dict[str, Any]]:
     """Every job of the benchmark: the scripted ones first (a partial summary needs the base), the
@@ -863,9 +876,12 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
             stored_spec = read_json_file(spec_path, "benchmark specification")
         except ResultFileError as e:
             ap.exit(2, f"{ap.prog}: error: {e}\n")
-        if config_path is not None and stored_spec != json.loads(json.dumps(cfg.spec())):
+        new_spec = json.loads(json.dumps(cfg.spec()))
+        grows = a.resume and seeds_grow(stored_spec, new_spec)
+        if config_path is not None and stored_spec != new_spec and not grows:
             ap.exit(2, f"{ap.prog}: error: {spec_path} differs from {config_path}: the benchmark in {out} "
-                       "has another budget or design; use --overwrite or another --out\n")
+                       "has another budget or design (a resume may only add seeds to its groups); use "
+                       "--overwrite or another --out\n")
     elif present and not a.overwrite:
         ap.exit(2, f"{ap.prog}: error: {out} holds a benchmark's results {present}: --resume it, or "
                    "--overwrite\n")
@@ -878,6 +894,11 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
                                  record=not a.summarize))
     except OutputFolderError as e:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
+    if a.resume and config_path is not None and spec != json.loads(json.dumps(cfg.spec())):
+        # more seeds: the finished runs are the same jobs; the folder now holds the grown benchmark
+        held[-1].record({"spec": digest_of(cfg.spec())})
+        print(f"{out}: the groups' seeds grow to {[g.seeds for g in cfg.learned]}; finished runs are kept",
+              file=sys.stderr)
     jobs = make_jobs(cfg, out)
     command = "python -m experiments.generalization " + " ".join(sys.argv[1:] if argv is None else argv)
     recorded = _as_recorded(config_path) if config_path is not None else f"{SPEC_FILE} (stored in --out)"

@@ -298,6 +298,53 @@ def test_tiny_benchmark_resumes_only_missing_jobs(tiny_benchmark: tuple[Path, Pa
     assert "--overwrite" in capsys.readouterr().err
 
 
+def test_seeds_grow_only_where_nothing_else_changes() -> None:
+    from experiments.generalization import GeneralizationConfig, seeds_grow
+
+    def spec(**change: object) -> dict:
+        return json.loads(json.dumps(GeneralizationConfig.from_dict({**TINY, **change}).spec()))
+
+    def learned(seeds: int, **more: object) -> list[dict]:
+        return [{**TINY["learned"][0], "seeds": seeds, **more}]
+
+    assert seeds_grow(spec(), spec(learned=learned(3)))
+    assert not seeds_grow(spec(), spec())                                   # nothing grows
+    assert not seeds_grow(spec(learned=learned(3)), spec())                 # fewer seeds
+    assert not seeds_grow(spec(), spec(learned=learned(3), timesteps=151))  # and another budget
+    assert not seeds_grow(spec(), spec(learned=learned(3, name="other")))   # and another group
+
+
+@pytest.mark.costly(5)
+def test_a_resume_may_add_seeds_and_keeps_the_finished_runs(tiny_benchmark: tuple[Path, Path, dict],
+                                                            tmp_path: Path) -> None:
+    """A configuration whose only change is more seeds resumes the benchmark: the finished runs are
+    kept as they are, the new seeds run, and the folder then belongs to the grown benchmark."""
+    import shutil
+
+    from experiments.generalization import SPEC_FILE, GeneralizationConfig, main
+
+    cfg, out, summary = tiny_benchmark
+    grown_out = tmp_path / "out"
+    shutil.copytree(out, grown_out)  # the shared benchmark stays as the other tests read it
+    first = grown_out / "runs" / "SAC-residual-ref" / "seed0" / "job_result.json"
+    mtime = first.stat().st_mtime_ns
+    grown = tmp_path / "grown.json"
+    grown.write_text(json.dumps({**TINY, "learned": [{**TINY["learned"][0], "seeds": 2}]}))
+    again = main(["--out", str(grown_out), "--config", str(grown), "--resume"])
+    assert first.stat().st_mtime_ns == mtime
+    assert again["runs"]["SAC-residual-ref"] == ["runs/SAC-residual-ref/seed0", "runs/SAC-residual-ref/seed1"]
+    assert again["complete"]
+    rows = again["suites"]["envelope-v0"]["conditions"]
+    assert [r["Az"]["SAC-residual-ref"][0] for r in rows] == [
+        r["Az"]["SAC-residual-ref"][0] for r in summary["suites"]["envelope-v0"]["conditions"]]
+    assert json.loads((grown_out / SPEC_FILE).read_text()) == json.loads(
+        json.dumps(GeneralizationConfig.read(grown).spec()))
+    # now the grown benchmark's folder: it resumes with that configuration, not with the first
+    main(["--out", str(grown_out), "--config", str(grown), "--resume"])
+    with pytest.raises(SystemExit):
+        main(["--out", str(grown_out), "--config", str(cfg), "--resume"])
+
+
 @pytest.mark.parametrize(("change", "match"), [
     ({"base": "C2"}, "base"),
     ({"timesteps": 0}, "timesteps"),
