@@ -12,7 +12,9 @@ draw, as the suites' median ratios do.
 
 The choice is written to ``selection.json`` (the rule, every candidate's figures, the zero
 action's for reference) and the chosen model is copied to ``selected_model.zip``; both are
-written atomically, the record last, so a selection counts once its record exists.
+written atomically, the record last, so a selection counts once its record exists. The run folder
+is locked while it is chosen (``agents.output_folder.hold_folder``): a training or another selection
+of the same run in another process is refused, or refuses this one, with the holder's pid.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from agents.hyperparams import check_int
+from agents.output_folder import hold_folder
 from agents.training import (
     FINAL_MODEL,
     SELECTED_MODEL,
@@ -123,9 +126,14 @@ def select_checkpoint(run_dir: str | os.PathLike, selection: CheckpointSelection
     """Choose the run's model by ``selection``'s rule (module doc); write ``selected_model.zip``
     and ``selection.json``; return the record. A run that already holds a record of this rule
     (and its model) returns it without playing again."""
+    run_dir = Path(run_dir)
+    with hold_folder(run_dir, "selection"):  # FolderLockedError while another process writes the run
+        return _select_held(run_dir, selection)
+
+
+def _select_held(run_dir: Path, selection: CheckpointSelection) -> dict[str, Any]:
     from agents.evaluation import RunEvaluator
 
-    run_dir = Path(run_dir)
     config = RunConfig.read(run_dir / "config.json")
     done = read_selection(run_dir)
     # train() deletes the record when the run trains further; a record without its budget is older

@@ -93,6 +93,25 @@ def test_the_selection_keeps_the_lowest_geometric_mean_Az_by_an_independent_repl
     assert read_selection(out) == again
 
 
+def test_a_run_another_process_holds_is_refused_and_left_as_it_was(snap_run) -> None:
+    """The selection writes into the run folder under its lock: while another holder has it (a
+    resumed training, another selection), it is refused in one line naming the holder's pid. flock
+    locks belong to open files, so a second open in this process conflicts as another process would."""
+    import os
+
+    from agents.output_folder import LOCK_FILE, FolderLockedError, hold_folder
+
+    out, _ = snap_run
+    def files() -> dict[str, int]:
+        return {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file() and p.name != LOCK_FILE}
+
+    before = files()
+    with hold_folder(out, "train"):
+        with pytest.raises(FolderLockedError, match=rf"in use by process {os.getpid()} "):
+            select_checkpoint(out, CheckpointSelection(draws=1, seed0=40_100, from_step=0))
+    assert files() == before
+
+
 @pytest.mark.parametrize(("kw", "match"), [
     ({"draws": 0}, "draws = 0 is outside"),
     ({"seed0": 9_000_000}, "seed0 = 9000000 is outside"),
