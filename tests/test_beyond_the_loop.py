@@ -73,6 +73,30 @@ def test_the_committed_validation_split_regenerates_and_its_ideal_gate_by_hand(m
     assert rec["per_seed"][0]["ideal_gate_geo_vs_loop"] == pytest.approx(
         math.exp(sum(logs) / len(logs)) - 1, rel=1e-12)
     assert rec["nominal_draws"] == sum("example3" in sc.name for sc in scs)
+    # the validation curve at the chosen step is the seed's figure, by hand
+    ratios = [math.log(a / z) for a, z in zip(agent, loop)]
+    assert rec["per_seed"][0]["curve"][str(sel["chosen_step"])] == pytest.approx(
+        math.exp(sum(ratios) / len(ratios)) - 1, rel=1e-12)
+    assert rec["per_seed"][0]["geo_vs_loop"] == pytest.approx(math.exp(sum(ratios) / len(ratios)) - 1,
+                                                              rel=1e-12)
+
+
+def test_a_run_without_its_selection_is_pending_not_scored(tmp_path):
+    """A run still training (config.json, no selection.json) is listed as pending; the figures are
+    the finished runs' alone."""
+    src = ROOT / "results" / "generalization-loop-activity" / "runs" / VARIANT
+    group = tmp_path / VARIANT
+    for seed, files in (("seed0", ("config.json", "selection.json")), ("seed1", ("config.json",))):
+        (group / seed).mkdir(parents=True)
+        for f in files:
+            (group / seed / f).write_bytes((src / seed / f).read_bytes())
+    rec = btl.validation_split(group)
+    assert rec["pending"] == ["seed1"] and [r["seed"] for r in rec["per_seed"]] == [0]
+    whole = btl.validation_split(src)
+    assert rec["per_seed"][0] == whole["per_seed"][0] and whole["pending"] == []
+    (group / "seed0" / "selection.json").unlink()
+    with pytest.raises(ValueError, match="no run has chosen its checkpoint yet"):
+        btl.validation_split(group)
 
 
 def test_the_error_activity_study_regenerates_its_first_draws():

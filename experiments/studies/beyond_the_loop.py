@@ -26,7 +26,10 @@ checkpoint (``selection.json``: the chosen model's Az and the loop's, a = 0, on 
 splits them by the family each draw came from (the nominal ``example3-random``, the mismatched
 ``mismatch-random``): per seed, the geometric mean of the agent's Az over the loop's on each, the
 win rate, and what an ideal gate would give (the nominal draws played by the loop, the others by
-the agent): the bound of any gate that only switches the residual off on the nominal plant.
+the agent): the bound of any gate that only switches the residual off on the nominal plant; and
+each run's validation curve, every candidate checkpoint's geometric mean over the loop's. Runs
+without a ``selection.json`` yet (training, or stopped before their selection) are listed as
+pending and left out of the figures.
 
 The study of ``docs/beyond-the-loop.md``.
 """
@@ -112,6 +115,11 @@ def markdown(results: list[dict[str, Any]], suite: str) -> str:
     return "\n".join(lines)
 
 
+def _geo_ratio(az: list[float], loop: np.ndarray) -> float:
+    """The geometric mean of az / loop over the draws, minus 1."""
+    return float(np.exp(np.log(np.asarray(az, dtype=float) / loop).mean()) - 1)
+
+
 def validation_split(group_dir: Path) -> dict[str, Any]:
     """The validation figures of the module docstring for one group folder."""
     from agents.selection import CheckpointSelection, validation_scenarios
@@ -122,12 +130,15 @@ def validation_split(group_dir: Path) -> dict[str, Any]:
     if not runs:
         raise ValueError(f"{str(group_dir)!r} holds no run folder: give a learned group's folder, such as "
                          "results/generalization/runs/SAC-residual-ref-on-loop")
-    per_seed, nominal = [], None
+    per_seed, pending, nominal = [], [], None
     for run in runs:
         rec = read_selection(run)
         config = RunConfig.read(run / "config.json")
-        if rec is None or config.hyperparameters.integral_prior_gain == 0.0:
-            raise ValueError(f"run {str(run)!r} has no selection.json or is not on the integral loop")
+        if config.hyperparameters.integral_prior_gain == 0.0:
+            raise ValueError(f"run {str(run)!r} is not on the integral loop")
+        if rec is None:  # still training, or stopped before its selection: counted, not scored
+            pending.append(run.name)
+            continue
         if nominal is None:
             rule = CheckpointSelection(draws=len(rec["seeds"]), seed0=rec["seeds"][0])
             nominal = np.array(["example3" in sc.name for sc in validation_scenarios(rec["family"], rule)])
@@ -141,10 +152,16 @@ def validation_split(group_dir: Path) -> dict[str, Any]:
                          "geo_vs_loop_mismatch": float(np.exp(log_r[~nominal].mean()) - 1),
                          "win_rate_vs_loop": float(np.mean(agent < loop)),
                          "ideal_gate_geo_vs_loop": float(np.exp(gated.mean()) - 1),
-                         "ideal_gate_win_rate_bound": float(np.mean(~nominal & (agent < loop)))})
-    keys = [k for k in per_seed[0] if k not in ("seed", "chosen_step")]
+                         "ideal_gate_win_rate_bound": float(np.mean(~nominal & (agent < loop))),
+                         # every candidate's geometric mean over the loop's: the run's validation curve
+                         "curve": {k: _geo_ratio(c["Az"], loop) for k, c in
+                                   sorted(rec["candidates"].items(), key=lambda kc: int(kc[0]))}})
+    if not per_seed:
+        raise ValueError(f"{str(group_dir)!r}: no run has chosen its checkpoint yet (no selection.json)")
+    keys = [k for k in per_seed[0] if k not in ("seed", "chosen_step", "curve")]
     return {"group": str(group_dir), "draws": int(len(nominal)), "nominal_draws": int(nominal.sum()),
-            "per_seed": per_seed, "mean": {k: float(np.mean([r[k] for r in per_seed])) for k in keys}}
+            "per_seed": per_seed, "pending": pending,
+            "mean": {k: float(np.mean([r[k] for r in per_seed])) for k in keys}}
 
 
 def validation_markdown(results: list[dict[str, Any]]) -> str:
@@ -153,7 +170,8 @@ def validation_markdown(results: list[dict[str, Any]]) -> str:
              "|---|---|---|---|---|---|---|"]
     for r in results:
         m = r["mean"]
-        lines.append(f"| {Path(r['group']).name} ({len(r['per_seed'])}) | {100 * m['geo_vs_loop']:+.1f} % | "
+        n = f"{len(r['per_seed'])}" + (f", {len(r['pending'])} pending" if r.get("pending") else "")
+        lines.append(f"| {Path(r['group']).name} ({n}) | {100 * m['geo_vs_loop']:+.1f} % | "
                      f"{100 * m['geo_vs_loop_nominal']:+.1f} % | {100 * m['geo_vs_loop_mismatch']:+.1f} % | "
                      f"{m['win_rate_vs_loop']:.2f} | {100 * m['ideal_gate_geo_vs_loop']:+.1f} % | "
                      f"{m['ideal_gate_win_rate_bound']:.2f} |")
