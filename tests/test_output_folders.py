@@ -544,6 +544,22 @@ def test_hold_folder_locks_another_jobs_folder_without_claiming_it(tmp_path):
     assert not (tmp_path / "missing").exists()
 
 
+def test_a_held_claim_records_its_grown_identity_and_a_released_one_cannot(tmp_path):
+    """ClaimedFolder.record: the holder rewrites owner.json (a benchmark grown on resume); the folder
+    then belongs to the new identity only; after release the record is refused, owner.json unchanged."""
+    d = tmp_path / "bench"
+    with claim_folder(d, "generalization", {"spec": "two-seeds"}) as claim:
+        claim.record({"spec": "five-seeds"})
+        assert read_owner(d).identity == claim.owner.identity == {"spec": "five-seeds"}
+    with pytest.raises(OutputFolderError, match="another generalization configuration"):
+        claim_folder(d, "generalization", {"spec": "two-seeds"}, resume=True)
+    with claim_folder(d, "generalization", {"spec": "five-seeds"}, resume=True):
+        pass
+    with pytest.raises(OutputFolderError, match="the lock was given back"):
+        claim.record({"spec": "other"})
+    assert read_owner(d).identity == {"spec": "five-seeds"}
+
+
 @pytest.mark.parametrize("module, argv", [("mutation", ["--check"]), ("policy_slope", ["--run", "x"]),
                                           ("compare_conditions", ["--learned", "x", "--group", "g"]),
                                           ("training_return", ["--runs", "x"])])
