@@ -869,6 +869,7 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
     spec_path = out / SPEC_FILE
     present = [e for e in RESULT_ENTRIES if (out / e).exists()]
+    grows = False  # a resume whose configuration only adds seeds (seeds_grow)
     if a.resume or a.summarize:
         if not spec_path.is_file():
             ap.exit(2, f"{ap.prog}: error: {out} holds no generalisation benchmark ({SPEC_FILE} missing)\n")
@@ -894,8 +895,7 @@ def _main(argv: list[str] | None, held: list[ClaimedFolder]) -> dict[str, Any]:
                                  record=not a.summarize))
     except OutputFolderError as e:
         ap.exit(2, f"{ap.prog}: error: {e}\n")
-    if a.resume and config_path is not None and spec != json.loads(json.dumps(cfg.spec())):
-        # more seeds: the finished runs are the same jobs; the folder now holds the grown benchmark
+    if grows:  # the finished runs are the same jobs; the folder now holds the grown benchmark
         held[-1].record({"spec": digest_of(cfg.spec())})
         print(f"{out}: the groups' seeds grow to {[g.seeds for g in cfg.learned]}; finished runs are kept",
               file=sys.stderr)
