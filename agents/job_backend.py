@@ -6,6 +6,9 @@ run's figures do not depend on the backend or on the number of workers.
 
 - **Resumption.** With ``result_path(job)`` given, each finished job's result is written atomically to
   that file, and a restarted run loads it instead of running the job again (on either backend).
+- **Stopping.** A driver stopped by SIGTERM (``kill PID``, a scheduler's preemption) or SIGINT
+  ends its pool's workers before it exits, so no orphaned job goes on training into a folder whose
+  driver is gone; ``--resume`` continues from their last checkpoints.
 - **Retries.** A job whose worker process dies (SIGKILL, out of memory, a lost node) is run again,
   up to ``max_retries`` times, and reported once. A job that *raises* is not retried: that is a bug,
   not a fault, and the error propagates.
@@ -23,11 +26,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
+import signal
 import socket
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -204,8 +211,6 @@ def pool_context() -> Any:
     """The process pool's start method: a fork server where the platform has one (Linux, macOS), which
     imports :mod:`agents.worker_preload` once and forks the workers from that clean process
     (fresh processes, as with spawn, without spawn's 3.5 CPU-s of imports in each); spawn elsewhere."""
-    import multiprocessing
-
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return get_context("spawn")
     ctx = get_context("forkserver")
@@ -224,28 +229,65 @@ def _run_process(fn: Callable[[Job], Result], jobs: Sequence[Job], pending: list
     todo = list(pending)
     while todo:
         broken = False
-        with ProcessPoolExecutor(max_workers=min(backend.workers, len(todo)),
-                                 mp_context=pool_context()) as ex:
-            futures = {ex.submit(run_job, fn, jobs[i], prepare): i for i in todo}
-            while futures:
-                done, _ = wait(futures, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    i = futures.pop(fut)
-                    try:
-                        r = fut.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        continue
-                    finish(i, r)
-                    todo.remove(i)
-                if broken:
-                    break
+        before = set(multiprocessing.active_children())
+        with _sigterm_raises(), ProcessPoolExecutor(max_workers=min(backend.workers, len(todo)),
+                                                    mp_context=pool_context()) as ex:
+            try:
+                futures = {ex.submit(run_job, fn, jobs[i], prepare): i for i in todo}
+                while futures:
+                    done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        i = futures.pop(fut)
+                        try:
+                            r = fut.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            continue
+                        finish(i, r)
+                        todo.remove(i)
+                    if broken:
+                        break
+            except BaseException:  # stopped (SIGTERM, SIGINT): the executor's exit would wait for the jobs
+                ex.shutdown(wait=False, cancel_futures=True)
+                _end_processes(set(multiprocessing.active_children()) - before)
+                raise
         if broken:
             for i in todo:
                 attempts[i] += 1
                 if attempts[i] > backend.max_retries:
                     raise RuntimeError(f"job {jobs[i]!r}: its worker process died {attempts[i]} times "
                                        f"(max_retries = {backend.max_retries})")
+
+
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises SystemExit in the driver while the pool runs, so that it can end its workers
+    (SIGTERM's default ends the driver alone and leaves them running). A handler of the caller's own,
+    or a driver outside the main thread (where no handler can be set), is left as it is."""
+    if threading.current_thread() is not threading.main_thread() \
+            or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def stop(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _end_processes(processes: set[Any], grace_s: float = 5.0) -> None:
+    """SIGTERM to each of the pool's workers, then SIGKILL to those still alive after ``grace_s``."""
+    for p in processes:
+        p.terminate()
+    for p in processes:
+        p.join(grace_s)
+        if p.is_alive():
+            p.kill()
+            p.join()
 
 
 def _ray_connect(backend: Backend) -> bool:

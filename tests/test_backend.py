@@ -35,6 +35,13 @@ def worker_state(job: dict[str, Any]) -> dict[str, Any]:
             "omp": os.environ.get("OMP_NUM_THREADS")}
 
 
+def sleeper(job: dict[str, Any]) -> dict[str, Any]:
+    """A job that marks its worker's pid in a file, then runs far longer than any test waits."""
+    Path(job["dir"], f"{os.getpid()}.pid").write_text("running")
+    time.sleep(600)
+    return {}
+
+
 def evaluate_c1(job: dict[str, Any]) -> dict[str, Any]:
     """A tiny real job: C1 on example3 for 0.3 s, through the env (needs the registry in the worker)."""
     from agents.evaluation import evaluate_scripted
@@ -122,6 +129,50 @@ def test_pool_workers_are_fresh_processes_forked_with_the_heavy_modules_loaded()
     (r,) = run_jobs(worker_state, [{}], Backend("process", 1), warm=None, prepare=False)
     assert r["pid"] != os.getpid()
     assert r["modules"] == [True, True, False] and r["omp"] == "1"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}").exists() and "zombie" not in Path(f"/proc/{pid}/status").read_text()
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads a process's state in /proc (Linux)")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stopped_driver_ends_its_workers(tmp_path: Path, sig: signal.Signals) -> None:
+    """`kill PID` (or SIGINT to the driver alone) stops the driver and its pool's running jobs with it:
+    SIGTERM's default would end the driver only and leave its workers training, orphaned."""
+    import subprocess
+    import sys
+
+    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+            "from test_backend import sleeper; from agents.job_backend import Backend, run_jobs; "
+            f"run_jobs(sleeper, [{{'dir': {str(tmp_path)!r}, 'i': i}} for i in range(2)], "
+            "Backend('process', 2), warm=None, prepare=False)")
+    driver = subprocess.Popen([sys.executable, "-c", code], cwd=Path(__file__).parent.parent,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(tmp_path.glob("*.pid"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        workers = [int(f.stem) for f in tmp_path.glob("*.pid")]
+        assert len(workers) == 2 and all(_alive(w) for w in workers)
+        driver.send_signal(sig)
+        driver.wait(timeout=30)
+        t0 = time.monotonic()
+        while any(_alive(w) for w in workers) and time.monotonic() - t0 < 10:
+            time.sleep(0.1)
+        assert not [w for w in workers if _alive(w)], "the driver's workers outlived it"
+        assert driver.returncode != 0
+    finally:
+        driver.kill()
+        for f in tmp_path.glob("*.pid"):
+            try:
+                os.kill(int(f.stem), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
 
 def test_a_worker_that_keeps_dying_gives_up() -> None:
