@@ -20,12 +20,32 @@ OUT = ROOT / "results" / "beyond-the-loop"
 VARIANT = "SAC-residual-ref-on-loop-activity"
 
 
-def test_the_committed_suite_figures_regenerate_from_the_board():
+def test_the_committed_suite_figures_regenerate_from_the_board(monkeypatch):
+    """From the board, and the rows that are not on it from their benchmark's runs (--benchmark)."""
     board = json.loads(BOARD.read_text())
     committed = json.loads((OUT / "suites.json").read_text())
+    for bench in sorted({r["source"] for r in committed} - {"board"}):
+        monkeypatch.chdir(ROOT)  # the source is the path the study was given, from the repository root
+        board["rows"] += btl.benchmark_rows(Path(bench), board)
     again = [btl.against_the_loop(board, r["row"], r["suite"]) for r in committed]
     assert again == committed
     assert {r["row"] for r in committed} >= {VARIANT, "SAC-residual-ref-on-loop"}
+
+
+def test_a_benchmarks_run_results_give_the_boards_scores_of_its_groups():
+    """The scores --benchmark reads from the runs' job results are those the board holds for the same
+    group, to the bit: the board plays the same episodes (each condition's seed, the run's chosen
+    model)."""
+    board = json.loads(BOARD.read_text())
+    on_board = {r["name"]: r for r in board["rows"]}
+    (row,) = btl.benchmark_rows(ROOT / "results" / "generalization-loop-activity", board)
+    assert row["name"] == VARIANT and row["scores"] == {
+        s: {k: on_board[VARIANT]["scores"][s][k] for k in ("ids", "Az", "violated")} for s in board["suites"]}
+    for suite in board["suites"]:
+        on_board[VARIANT + "@summary"] = {**row, "name": VARIANT + "@summary"}
+        a = btl.against_the_loop({**board, "rows": list(on_board.values())}, VARIANT, suite)
+        b = btl.against_the_loop({**board, "rows": list(on_board.values())}, VARIANT + "@summary", suite)
+        assert {**a, "row": None, "source": None} == {**b, "row": None, "source": None}
 
 
 def test_the_figures_by_hand_on_the_variant():

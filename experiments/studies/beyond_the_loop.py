@@ -19,6 +19,13 @@ row ``C1-AW + integral loop`` and against ``C1-AW`` on the same conditions and s
 Prints a Markdown table per suite and, with ``--out``, writes the figures as JSON. Reads only the
 board; the board's own command makes the scores (``python -m experiments.leaderboard``).
 
+    python -m experiments.studies.beyond_the_loop --benchmark results/B [...] --rows NAME,...
+
+adds each learned group of a generalisation benchmark that is not on the board as a row, from its
+runs' ``job_result.json`` (each seed's Az and bounds on each condition: the episodes the board would
+play, since the board's scores of a group it holds equal its benchmark's, tested): the way to judge a
+group whose models are no longer there. Its supervised row cannot be made this way.
+
     python -m experiments.studies.beyond_the_loop --validation results/B/runs/GROUP [...] [--out FILE]
 
 reads instead, for each run of each group on the loop, the held-out validation draws that chose its
@@ -58,6 +65,31 @@ def _scores(row: dict[str, Any], suite: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(s["Az"], dtype=float), np.asarray(s["violated"], dtype=bool)
 
 
+def benchmark_rows(bench: Path, board: dict[str, Any]) -> list[dict[str, Any]]:
+    """The learned groups of a generalisation benchmark as board rows (``scores`` only), on the
+    board's conditions in the board's order: each run's episodes from its ``job_result.json``, in the
+    order of the conditions of the benchmark's ``summary.json``."""
+    summary = json.loads(check_in_file(bench / "summary.json", option="--benchmark").read_text())
+    rows = []
+    for group, runs in summary["runs"].items():
+        results = [json.loads((bench / r / "job_result.json").read_text())["suites"] for r in runs]
+        scores = {}
+        for suite in board["suites"]:
+            ids = [c["id"] for c in summary["suites"][suite]["conditions"]]
+            if sorted(ids) != sorted(board["conditions"][suite]) or any(
+                    len(res[suite]) != len(ids) for res in results):
+                raise ValueError(f"{bench}: its {suite} conditions are not the board's")
+            where = {c: k for k, c in enumerate(ids)}
+            order = [where[c] for c in board["conditions"][suite]]
+            scores[suite] = {"ids": list(board["conditions"][suite]),
+                             "Az": [[float(res[suite][k]["Az"]) for k in order] for res in results],
+                             "violated": [[bool(res[suite][k]["violated"]) for k in order]
+                                          for res in results]}
+        rows.append({"name": group, "kind": "learned", "spec": str(bench), "from_summary": True,
+                     "scores": scores})
+    return rows
+
+
 def against_the_loop(board: dict[str, Any], name: str, suite: str) -> dict[str, Any]:
     """The figures of the module docstring for one row on one suite."""
     rows = {r["name"]: r for r in board["rows"]}
@@ -75,6 +107,8 @@ def against_the_loop(board: dict[str, Any], name: str, suite: str) -> dict[str, 
     seed, cond = np.unravel_index(int(np.argmax(ratio_base)), ratio_base.shape)
     return {
         "row": name, "suite": suite, "seeds": int(az.shape[0]), "conditions": int(az.shape[1]),
+        # where the scores came from: the board, or (--benchmark) the summary of the benchmark named
+        "source": rows[name]["spec"] if rows[name].get("from_summary") else "board",
         "median_vs_loop_seed_mean": float(np.mean(np.median(az, axis=1)) / loop_median - 1),
         "median_vs_loop_seed_range": [float(np.min(np.median(az, axis=1)) / loop_median - 1),
                                       float(np.max(np.median(az, axis=1)) / loop_median - 1)],
@@ -182,6 +216,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--board", default="results/leaderboard/leaderboard.json", help="a leaderboard.json")
     ap.add_argument("--rows", default=None, help="rows, comma-separated (default: every learned row)")
+    ap.add_argument("--benchmark", nargs="+", type=Path, default=[],
+                    help="generalisation benchmarks whose learned groups enter as rows (not on the board)")
     ap.add_argument("--validation", nargs="+", type=Path, default=None,
                     help="learned groups' folders on the loop: their validation draws instead of the board")
     # checked at parse time, before any work (agents.cli_args): a folder, or a path under a file, is refused
@@ -198,6 +234,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         return results
     try:
         board = json.loads(check_in_file(a.board, option="--board").read_text())
+        on_board = {r["name"] for r in board["rows"]}
+        for bench in a.benchmark:
+            board["rows"] += [r for r in benchmark_rows(bench, board) if r["name"] not in on_board]
         names = (a.rows.split(",") if a.rows else
                  [r["name"] for r in board["rows"] if r["kind"] == "learned"])
         results = [against_the_loop(board, n, s) for s in board["suites"] for n in names]
