@@ -85,7 +85,7 @@ def benchmark_rows(bench: Path, board: dict[str, Any]) -> list[dict[str, Any]]:
                              "Az": [[float(res[suite][k]["Az"]) for k in order] for res in results],
                              "violated": [[bool(res[suite][k]["violated"]) for k in order]
                                           for res in results]}
-        rows.append({"name": group, "kind": "learned", "spec": str(bench), "from_summary": True,
+        rows.append({"name": group, "kind": "learned", "spec": str(bench), "from_benchmark": True,
                      "scores": scores})
     return rows
 
@@ -107,8 +107,8 @@ def against_the_loop(board: dict[str, Any], name: str, suite: str) -> dict[str, 
     seed, cond = np.unravel_index(int(np.argmax(ratio_base)), ratio_base.shape)
     return {
         "row": name, "suite": suite, "seeds": int(az.shape[0]), "conditions": int(az.shape[1]),
-        # where the scores came from: the board, or (--benchmark) the summary of the benchmark named
-        "source": rows[name]["spec"] if rows[name].get("from_summary") else "board",
+        # where the scores came from: the board, or (--benchmark) the runs of the benchmark named
+        "source": rows[name]["spec"] if rows[name].get("from_benchmark") else "board",
         "median_vs_loop_seed_mean": float(np.mean(np.median(az, axis=1)) / loop_median - 1),
         "median_vs_loop_seed_range": [float(np.min(np.median(az, axis=1)) / loop_median - 1),
                                       float(np.max(np.median(az, axis=1)) / loop_median - 1)],
