@@ -24,8 +24,8 @@ def test_the_committed_suite_figures_regenerate_from_the_board(monkeypatch):
     """From the board, and the rows that are not on it from their benchmark's runs (--benchmark)."""
     board = json.loads(BOARD.read_text())
     committed = json.loads((OUT / "suites.json").read_text())
+    monkeypatch.chdir(ROOT)  # a row's source is the path the study was given, from the repository root
     for bench in sorted({r["source"] for r in committed} - {"board"}):
-        monkeypatch.chdir(ROOT)  # the source is the path the study was given, from the repository root
         board["rows"] += btl.benchmark_rows(Path(bench), board)
     again = [btl.against_the_loop(board, r["row"], r["suite"]) for r in committed]
     assert again == committed
@@ -41,10 +41,10 @@ def test_a_benchmarks_run_results_give_the_boards_scores_of_its_groups():
     (row,) = btl.benchmark_rows(ROOT / "results" / "generalization-loop-activity", board)
     assert row["name"] == VARIANT and row["scores"] == {
         s: {k: on_board[VARIANT]["scores"][s][k] for k in ("ids", "Az", "violated")} for s in board["suites"]}
+    both = {**board, "rows": [*on_board.values(), {**row, "name": VARIANT + "@runs"}]}
     for suite in board["suites"]:
-        on_board[VARIANT + "@summary"] = {**row, "name": VARIANT + "@summary"}
-        a = btl.against_the_loop({**board, "rows": list(on_board.values())}, VARIANT, suite)
-        b = btl.against_the_loop({**board, "rows": list(on_board.values())}, VARIANT + "@summary", suite)
+        a = btl.against_the_loop(both, VARIANT, suite)
+        b = btl.against_the_loop(both, VARIANT + "@runs", suite)
         assert {**a, "row": None, "source": None} == {**b, "row": None, "source": None}
 
 
