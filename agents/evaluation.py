@@ -7,6 +7,7 @@ u, both over the window) and the fraction of periods at the saturation.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -20,6 +21,7 @@ import numpy as np
 
 from agents.controller import make_controller
 from agents.policy import ScriptedPolicy
+from agents.reference_guard import GUARD_STAT_KEYS, GuardConfig, GuardedEnv, guard_config, training_envelope
 from agents.residual import ResidualEnv
 from agents.rollout import L_E, L_T, L_U, rollout
 from agents.statistics import cvar, iqm
@@ -143,11 +145,14 @@ class RunEvaluator:
     the model; by default it is the run's agent: ``selected_model.zip`` where the run chose a
     checkpoint (agents.selection), else its final ``model.zip``. Where the run keeps a model's slim
     policy only (``selected_policy.npz``, ``policy.npz``: agents.policy_file), that is loaded; it acts
-    as the full model does, bit for bit.
+    as the full model does, bit for bit. ``supervisor`` runs every episode under the safety supervisor
+    (agents.supervisor); ``guard`` under the reference-envelope guard (agents.reference_guard) of the
+    run's training family, outside the supervisor.
     """
 
     def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None,
-                 supervisor: bool | SupervisorConfig | None = None) -> None:
+                 supervisor: bool | SupervisorConfig | None = None,
+                 guard: bool | GuardConfig | None = None) -> None:
         from agents.training import load_run, run_model_file
 
         self.run_dir = Path(run_dir)
@@ -166,6 +171,13 @@ class RunEvaluator:
         if supervisor is None:
             supervisor = cfg.hyperparameters.supervisor
         self.supervisor = supervisor_config(supervisor)
+        # the reference-envelope guard (agents.reference_guard), measured on the run's training family
+        guard = guard_config(guard)
+        if guard is not None and cfg.family is None:
+            raise ValueError(f"guard: {self.run_dir} trained on one scenario, not a family; the guard's "
+                             "envelope is its training family's")
+        self.envelope = None if guard is None else training_envelope(
+            cfg.family, dataclasses.replace(guard, period_s=cfg.agent_period_s))
 
     def env(self, scenario: str | Scenario) -> ResidualEnv:
         """The run's residual environment on ``scenario``, checked against the run."""
@@ -187,6 +199,8 @@ class RunEvaluator:
         env = self.env(scenario)
         if self.supervisor is not None:  # its rows add intervention_rate, mean_correction, step_cost_us
             env = SupervisedEnv(env, self.supervisor)
+        if self.envelope is not None:  # outside the supervisor, which then judges the guarded action
+            env = GuardedEnv(env, self.envelope)
         try:
             return evaluate_policy(env, self.act, seeds)
         finally:
@@ -203,19 +217,22 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
         (metrics,), _ = evaluate_residual(env, act, [int(seed)])
         sc = env.base_env.scenario
         metrics["ended_early"] = bool(env.base_env.time < sc.duration - 0.5 * sc.control_period)
-        if isinstance(env, SupervisedEnv):
-            metrics.update(env.episode_stats())
+        layer = env
+        while isinstance(layer, gym.Wrapper):  # the supervisor's and the guard's episode figures
+            if isinstance(layer, SupervisedEnv | GuardedEnv):
+                metrics.update(layer.episode_stats())
+            layer = layer.env
         out.append(metrics)
     return out
 
 
 def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int],
-                 model_file: str | None = None, supervisor: bool | SupervisorConfig | None = None
-                 ) -> list[dict[str, Any]]:
+                 model_file: str | None = None, supervisor: bool | SupervisorConfig | None = None,
+                 guard: bool | GuardConfig | None = None) -> list[dict[str, Any]]:
     """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`; its
     agent by default, or ``model_file``; a full model that is not kept is replaced by its slim
     policy): per-seed metrics with at least ``Az``, ``Mz``, ``violated`` and ``ended_early``."""
-    return RunEvaluator(run_dir, model_file, supervisor=supervisor).evaluate(scenario, seeds)
+    return RunEvaluator(run_dir, model_file, supervisor=supervisor, guard=guard).evaluate(scenario, seeds)
 
 
 # ----------------------------------------------------------------------------- suite results
@@ -507,7 +524,8 @@ def _default_name(policy: Any, kind: str) -> str:
 def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None, limit: int | None = None,
              observation: str = "full", time_actions: bool = True,
              progress: Callable[[int, int], None] | None = None,
-             supervisor: bool | SupervisorConfig = False) -> dict[str, Any]:
+             supervisor: bool | SupervisorConfig = False, guard: bool | GuardConfig = False
+             ) -> dict[str, Any]:
     """Score ``policy`` on every condition of ``suite`` (its first ``limit``), one episode each with the
     condition's seed, judged as the suite summaries are (:func:`suite_result`, :func:`aggregate`).
 
@@ -524,6 +542,9 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
     ``supervisor`` (True, or a :class:`agents.supervisor.SupervisorConfig`): a run folder's agent acts
     under the safety supervisor; each result and the aggregate then add the supervisor's figures
     (:data:`agents.supervisor.STAT_KEYS`: ``intervention_rate``, ``mean_correction``, ...).
+    ``guard`` (True, or a :class:`agents.reference_guard.GuardConfig`): a run folder's agent acts
+    under the reference-envelope guard of its training family; each result adds ``guard_weight_mean``
+    and ``guard_rate``. With both, the supervisor judges the guarded action.
 
     A wrong-shaped or non-finite action, a model for another observation layout, an unknown suite or
     a policy of none of these kinds raise :class:`PolicyError` with a one-line message.
@@ -540,6 +561,8 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
     kind = policy_kind(policy)
     if supervisor is not False and kind != "run":
         raise PolicyError(f"supervisor: supervises a run folder's agent, not a {kind} policy")
+    if guard is not False and kind != "run":
+        raise PolicyError(f"guard: guards a run folder's agent, not a {kind} policy")
     label = _default_name(policy, kind) if name is None else name
     scenarios, conditions = load(suite)[:limit], load_data(suite)["conditions"][:limit]
     timers: list[_Timed] = []
@@ -557,11 +580,12 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
             if progress is not None:
                 progress(i + 1, len(scenarios))
     elif kind == "run":
-        run = RunEvaluator(os.fspath(policy), supervisor=supervisor)
+        run = RunEvaluator(os.fspath(policy), supervisor=supervisor, guard=guard)
         run.act = timed(run.act)
         for i, (sc, c) in enumerate(zip(scenarios, conditions)):
             (m,) = run.evaluate(sc, [int(c["seed"])])
-            results.append({**condition_result(m, sc), **{k: m[k] for k in STAT_KEYS if k in m}})
+            results.append({**condition_result(m, sc),
+                            **{k: m[k] for k in (*STAT_KEYS, *GUARD_STAT_KEYS) if k in m}})
             if progress is not None:
                 progress(i + 1, len(scenarios))
     elif kind == "residual":
