@@ -84,6 +84,12 @@ INTERVAL_STATS = {"median_Az": "median", "iqm_Az": "iqm", "mean_Az": "mean", "cv
 SCRIPTED_KINDS = ("scripted", "loop")  # deployable rows that need no training
 SCHEMA = 1
 SUPERVISED = " (supervised)"  # the suffix of a learned row run under the safety supervisor
+# the learned groups that also enter under the reference-envelope guard (agents.reference_guard), alone
+# and inside the supervisor: a deployment option of the residual on the loop, scored for the board's
+# best learned group (docs/beyond-the-loop.md); any run scores so with evaluate(..., guard=True)
+GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k",)
+GUARDED = " (guarded)"
+GUARDED_SUPERVISED = " (guarded and supervised)"  # no comma: --only splits at commas
 
 
 def log(msg: str) -> None:
@@ -113,8 +119,13 @@ def learned_rows() -> list[dict[str, Any]]:
             dirs = [str((bench / r).relative_to(ROOT)) for r in runs]
             rows.append({"name": group, "kind": "learned", "spec": str(bench.relative_to(ROOT)),
                          "runs": dirs, "training": training_cost(dirs)})
+    plain = list(rows)
     # the same agents under the safety supervisor (agents.supervisor, its default settings)
-    rows += [{**r, "name": f"{r['name']}{SUPERVISED}", "supervised": True} for r in list(rows)]
+    rows += [{**r, "name": f"{r['name']}{SUPERVISED}", "supervised": True} for r in plain]
+    for r in plain:  # and under the guard (its default settings), without and with the supervisor
+        if r["name"] in GUARDED_GROUPS:
+            rows += [{**r, "name": f"{r['name']}{GUARDED}", "guarded": True},
+                     {**r, "name": f"{r['name']}{GUARDED_SUPERVISED}", "guarded": True, "supervised": True}]
     return rows
 
 
@@ -170,10 +181,12 @@ def score_job(job: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     scripted = job["kind"] in ("scripted", "oracle") or (job["kind"] == "user" and job["spec"] in REGISTRY)
     s = evaluate(_policy(job), job["suite"], name=job["row"], limit=job["limit"], time_actions=not scripted,
-                 supervisor=bool(job.get("supervised")))
+                 supervisor=bool(job.get("supervised")), guard=bool(job.get("guarded")))
     res = [c["results"][job["row"]] for c in s["conditions"]]
     supervision = {} if not job.get("supervised") else {
         "intervention_rate": [float(r["intervention_rate"]) for r in res]}
+    if job.get("guarded"):  # the guard's mean weight over each episode's agent steps
+        supervision["guard_weight_mean"] = [float(r["guard_weight_mean"]) for r in res]
     cost = s["action_cost"]
     if scripted:
         scs, conds = suite_conditions(job["suite"], 1)
@@ -191,7 +204,8 @@ def jobs_for(rows: list[dict[str, Any]], limit: int | None) -> list[dict[str, An
             for i, run_dir in enumerate(runs):
                 jobs.append({"row": row["name"], "kind": row["kind"], "spec": row["spec"],
                              "loop": row.get("loop"), "run_dir": run_dir, "run": i, "suite": suite,
-                             "limit": limit, "supervised": bool(row.get("supervised"))})
+                             "limit": limit, "supervised": bool(row.get("supervised")),
+                             "guarded": bool(row.get("guarded"))})
     # the learned runs (the longest) first, so that the two workers end together
     return sorted(jobs, key=lambda j: j["kind"] != "learned")
 
@@ -223,8 +237,8 @@ def score_rows(rows: list[dict[str, Any]], limit: int | None, workers: int) -> d
                 "ids": runs[0]["ids"], "Az": [r["Az"] for r in runs], "failed": [r["failed"] for r in runs],
                 "violated": [r["violated"] for r in runs],
                 "action_cost": _combine_costs([r["action_cost"] for r in runs]),
-                **({"intervention_rate": [r["intervention_rate"] for r in runs]}
-                   if "intervention_rate" in runs[0] else {})}
+                **{k: [r[k] for r in runs] for k in ("intervention_rate", "guard_weight_mean")
+                   if k in runs[0]}}
     return scores
 
 

@@ -200,4 +200,11 @@ def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_
             assert all((ROOT / d / "config.json").is_file() for d in row["runs"])
             assert rows[f"{group}{lb.SUPERVISED}"].get("supervised") is True
             expected += 2
+            if group in lb.GUARDED_GROUPS:  # and its guarded twins, alone and inside the supervisor
+                g, gs = rows[f"{group}{lb.GUARDED}"], rows[f"{group}{lb.GUARDED_SUPERVISED}"]
+                assert g.get("guarded") is True and not g.get("supervised")
+                assert gs.get("guarded") is True and gs.get("supervised") is True
+                assert g["runs"] == gs["runs"] == row["runs"]
+                expected += 2
+    assert set(lb.GUARDED_GROUPS) <= set(rows)
     assert len(rows) == expected and len(lb.BENCHMARKS) == len(set(lb.BENCHMARKS))

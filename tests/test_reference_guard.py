@@ -146,3 +146,18 @@ def test_the_guard_refuses_what_it_cannot_guard() -> None:
         GuardedEnv(_loop_env(SLOW), ReferenceEnvelope(0.05, 0.3, "test", GuardConfig(period_s=0.02)))
     with pytest.raises(PolicyError, match="guard"):
         evaluate("C1-AW", "envelope-v0", limit=1, guard=True)
+
+
+def test_the_guard_is_silent_on_the_training_suite_and_acts_off_it() -> None:
+    """envelope-v0 is drawn from the family the envelope is measured on: the weight is 1 at every agent
+    step of every condition. envelope-ood-v0's faster references are not all inside."""
+    from hydro_env.suites import load
+
+    env = training_envelope("envelope-random")
+
+    def weights(suite: str) -> list[np.ndarray]:
+        return [guard_weights(reference_rates(sc.reference, sc.duration, env.config), env)
+                for sc in load(suite)]
+
+    assert all(np.all(w == 1.0) for w in weights("envelope-v0"))
+    assert any(np.any(w < 1.0) for w in weights("envelope-ood-v0"))

@@ -1,0 +1,160 @@
+"""The reference-envelope guard (agents.reference_guard): its envelope, where it acts, and what it gives
+on off-distribution draws that are not the suite.
+
+    python -m experiments.studies.reference_guard --runs results/B/runs/GROUP [--draws 32]
+        [--out FILE.json]
+
+- The envelope of ``envelope-random`` (the family the runs trained on), as the guard measures it.
+- Where the guard acts on each frozen suite: per condition the mean weight w over the steady window,
+  from the condition's reference alone (no episode is played: w does not depend on the agent).
+- Fresh off-distribution draws: ``--draws`` draws of ``envelope-ood`` (seeds 50,000 on: neither the
+  suites' nor any seed a run was trained, chosen or tuned on), each played once (noise seeded by
+  the draw's seed) by C1-AW, by the loop (each run's own prior, a = 0, as agents.selection compares),
+  and by each run's agent without and with the guard. Per agent: the median Az over the loop's
+  (mean over seeds and their range), the win rate against the loop, the pairs more than 10 % above
+  C1-AW and the worst ratio to it, and the episodes that left the bounds where C1-AW did not.
+
+Prints a Markdown summary; ``--out`` writes the figures as JSON. The study of docs/beyond-the-loop.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.cli_args import int_arg, out_file_arg
+from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
+from agents.reference_guard import GuardConfig, GuardedEnv, guard_weights, reference_rates, training_envelope
+from hydro_env.atomic import atomic_write_json
+from hydro_env.families import get_family
+from hydro_env.family import scenario_from_draw
+from hydro_env.suites import load, load_data
+
+FAMILY = "envelope-random"
+OOD_FAMILY = "envelope-ood"
+SEED0 = 50_000
+SUITES = ("envelope-v0", "envelope-ood-v0")
+BASE = "C1-AW"
+WORSE_BY = 0.10
+
+
+def steady_weight(sc: Any, envelope: Any) -> float:
+    """The guard's mean weight over the scenario's steady window."""
+    w = guard_weights(reference_rates(sc.reference, sc.duration, envelope.config), envelope)
+    t = np.arange(len(w)) * envelope.config.period_s
+    return float(w[(t >= sc.steady_window[0]) & (t < sc.steady_window[1])].mean())
+
+
+def suite_weights(envelope: Any) -> dict[str, Any]:
+    out = {}
+    for suite in SUITES:
+        ids = [c["id"] for c in load_data(suite)["conditions"]]
+        w = [steady_weight(sc, envelope) for sc in load(suite)]
+        out[suite] = {"weights": dict(zip(ids, w)), "touched": int(sum(x < 1.0 for x in w)),
+                      "shut": int(sum(x == 0.0 for x in w)), "conditions": len(w)}
+    return out
+
+
+def play(run: RunEvaluator, scenarios: list[Any], seeds: list[int], mode: str) -> list[dict[str, Any]]:
+    """One episode per draw: ``mode`` "loop" (a = 0), "agent" or "guarded"."""
+    out = []
+    for sc, seed in zip(scenarios, seeds):
+        env = run.env(sc)
+        if mode == "guarded":
+            env = GuardedEnv(env, run.envelope)
+        try:
+            (m,) = evaluate_policy(env, None if mode == "loop" else run.act, [seed])
+        finally:
+            env.close()
+        out.append({"Az": float(m["Az"]), "violated": bool(m["violated"]),
+                    **({"guard_weight_mean": m["guard_weight_mean"]} if mode == "guarded" else {})})
+    return out
+
+
+def figures(az: np.ndarray, viol: np.ndarray, loop: np.ndarray, base: np.ndarray,
+            base_viol: np.ndarray) -> dict[str, Any]:
+    """Seeds x draws of an agent against the loop (seeds x draws) and C1-AW (draws)."""
+    med = np.median(az, axis=1) / np.median(loop, axis=1) - 1.0
+    ratio = az / base[None, :]
+    return {"median_vs_loop_seed_mean": float(med.mean()), "median_vs_loop_seed_range": [float(med.min()),
+                                                                                          float(med.max())],
+            "win_rate_vs_loop": float(np.mean(az < loop)),
+            "pairs_worse_than_base_by_10pct": int(np.sum(ratio > 1.0 + WORSE_BY)),
+            "worst_ratio_to_base": float(ratio.max()), "pairs": int(az.size),
+            "bounds_left_where_base_inside": int(np.sum(viol & ~base_viol[None, :]))}
+
+
+def fresh_draws(run_dirs: list[Path], n: int) -> dict[str, Any]:
+    fam = get_family(OOD_FAMILY)
+    seeds = [SEED0 + i for i in range(n)]
+    scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
+    base = [scripted_result(BASE, sc, s) for sc, s in zip(scenarios, seeds)]
+    base_az = np.array([b["Az"] for b in base])
+    base_viol = np.array([bool(b["violated"]) for b in base])
+    per: dict[str, list[list[dict[str, Any]]]] = {"loop": [], "agent": [], "guarded": []}
+    for d in run_dirs:
+        run = RunEvaluator(d, guard=True)
+        for mode in per:
+            per[mode].append(play(run, scenarios, seeds, mode))
+    arr = {m: np.array([[x["Az"] for x in r] for r in per[m]]) for m in per}
+    viol = {m: np.array([[x["violated"] for x in r] for r in per[m]]) for m in per}
+    weights = [steady_weight(sc, run.envelope) for sc in scenarios]
+    return {"family": OOD_FAMILY, "seeds": seeds, "runs": [str(d) for d in run_dirs],
+            "guard_steady_weight": weights, "C1-AW_Az": base_az.tolist(),
+            "loop_Az": arr["loop"].tolist(), "agent_Az": arr["agent"].tolist(),
+            "guarded_Az": arr["guarded"].tolist(),
+            "loop": figures(arr["loop"], viol["loop"], arr["loop"], base_az, base_viol),
+            "agent": figures(arr["agent"], viol["agent"], arr["loop"], base_az, base_viol),
+            "guarded": figures(arr["guarded"], viol["guarded"], arr["loop"], base_az, base_viol)}
+
+
+def markdown(res: dict[str, Any]) -> str:
+    e = res["envelope"]
+    lines = [f"Envelope of {e['family']} ({e['config']['draws']} draws from seed {e['config']['seed0']}, "
+             f"{e['config']['window_s']:g} s preview): RMS velocity {e['velocity_rms_mps']:.4g} m/s, "
+             f"RMS acceleration {e['acceleration_rms_mps2']:.4g} m/s^2.", ""]
+    for suite, s in res["suites"].items():
+        lines.append(f"- {suite}: the guard acts on {s['touched']} of {s['conditions']} conditions "
+                     f"(shut, w = 0 over the whole steady window, on {s['shut']}).")
+    f = res["fresh"]
+    lines += ["", f"Fresh draws of {f['family']} (seeds {f['seeds'][0]}-{f['seeds'][-1]}), {len(f['runs'])} "
+              "seeds:", "", "| row | median vs loop (seed mean [range]) | win rate vs loop | pairs > 1.1 x "
+              "C1-AW | worst ratio to C1-AW | bounds left (C1-AW inside) |", "|---|---|---|---|---|---|"]
+    for row in ("loop", "agent", "guarded"):
+        x = f[row]
+        lo, hi = x["median_vs_loop_seed_range"]
+        med = f"{100 * x['median_vs_loop_seed_mean']:+.1f} % [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+        lines.append(f"| {row} | {med} | {x['win_rate_vs_loop']:.2f} | "
+                     f"{x['pairs_worse_than_base_by_10pct']} of {x['pairs']} | "
+                     f"{x['worst_ratio_to_base']:.2f} | {x['bounds_left_where_base_inside']} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(prog="python -m experiments.studies.reference_guard",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=Path, required=True, help="a group's folder of runs (seed0, seed1, ...)")
+    ap.add_argument("--draws", type=int_arg(1, 1000), default=32)
+    ap.add_argument("--out", type=out_file_arg, default=None)
+    a = ap.parse_args(argv)
+    run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
+                      ) if a.runs.is_dir() else []
+    if not run_dirs:
+        ap.error(f"--runs {str(a.runs)!r} holds no run folders")
+    t0 = time.perf_counter()
+    envelope = training_envelope(FAMILY, GuardConfig())
+    res = {"envelope": envelope.to_dict(), "suites": suite_weights(envelope),
+           "fresh": fresh_draws(run_dirs, a.draws)}
+    res["wall_s"] = time.perf_counter() - t0
+    print(markdown(res), end="")
+    if a.out is not None:
+        atomic_write_json(a.out, res)
+    return res
+
+
+if __name__ == "__main__":
+    main()
