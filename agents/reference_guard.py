@@ -18,6 +18,10 @@ trained on and the correction it extrapolates can cost more than the loop beneat
   times it. :class:`GuardedEnv` passes w a for the agent's action a. Where w = 1 the very action
   object passes (bit for bit); where w = 0 the agent's action is 0, which on a residual environment
   gives its base (on the integral prior, the loop) bit for bit.
+- With ``latch``, the weight never rises again within an episode (w_k = min over j <= k of the
+  weights above): once the reference has left the envelope, the loop keeps the rest of the episode.
+  The agent then never acts with partial authority after a fade, nor re-enters from the loop's state,
+  two regimes it never trained in.
 
 The guard composes with agents.supervisor: guard the supervised env (``GuardedEnv(SupervisedEnv(
 ...))``), so that the supervisor judges the action that would be applied.
@@ -54,13 +58,15 @@ class GuardConfig:
 
     window_s: the preview window [s] the rates are taken over; fade: the weight falls from 1 at the
     envelope to 0 at (1 + fade) times it; draws, seed0: the family draws the envelope is measured
-    on; period_s: the sampling period [s] of the rates (the agent period)."""
+    on; period_s: the sampling period [s] of the rates (the agent period); latch: the weight never
+    rises again within an episode."""
 
     window_s: float = 1.0
     fade: float = 0.25
     draws: int = 1000
     seed0: int = ENVELOPE_SEED0
     period_s: float = 0.01
+    latch: bool = False
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -124,8 +130,8 @@ def guard_weights(rates: np.ndarray, envelope: ReferenceEnvelope) -> np.ndarray:
     """The weight w of each agent step (module docstring) from its rates (:func:`reference_rates`)."""
     lim = envelope.limits()
     f = envelope.config.fade
-    w = np.clip(((1.0 + f) * lim - rates) / (f * lim), 0.0, 1.0)
-    return w.min(axis=1)
+    w = np.clip(((1.0 + f) * lim - rates) / (f * lim), 0.0, 1.0).min(axis=1)
+    return np.minimum.accumulate(w) if envelope.config.latch else w
 
 
 @functools.lru_cache(maxsize=16)

@@ -147,7 +147,11 @@ def test_a_stopped_driver_ends_its_workers(tmp_path: Path, sig: signal.Signals) 
     import subprocess
     import sys
 
-    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+    # the driver gets Python's own SIGINT handler, as one started from a terminal has: a child inherits an
+    # ignored SIGINT (from a test runner's worker where some library ignored it, or from `cmd &` in a
+    # script), and Python then installs none, so SIGINT would not reach it at all
+    code = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
             "from test_backend import sleeper; from agents.job_backend import Backend, run_jobs; "
             f"run_jobs(sleeper, [{{'dir': {str(tmp_path)!r}, 'i': i}} for i in range(2)], "
             "Backend('process', 2), warm=None, prepare=False)")

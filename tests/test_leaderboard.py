@@ -167,7 +167,7 @@ def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path, monkeypatch
 
     names = [r["name"] for r in lb.standard_rows()]
     full = lb.learned_rows()
-    learned = [r["name"] for r in full if not r.get("supervised")]
+    learned = [r["name"] for r in full if not r.get("supervised") and not r.get("guarded")]
     assert learned and all(f"{n}{lb.SUPERVISED}" in names for n in learned)
     # each row's first seed: scoring a run under the supervisor is the same code for every seed
     # (jobs_for makes one job per run), and five seeds cost five times the episodes
@@ -186,6 +186,26 @@ def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path, monkeypatch
         (m,) = RunEvaluator(ROOT / row["runs"][0], supervisor=True).evaluate(sc, [int(c["seed"])])
         assert row["scores"][suite]["Az"][0] == [m["Az"]]
         assert row["scores"][suite]["intervention_rate"][0] == [m["intervention_rate"]]
+
+
+@pytest.mark.costly(6)
+def test_a_guarded_row_is_its_runs_under_the_guard(tmp_path, monkeypatch):
+    """The guarded row scores its runs through RunEvaluator(guard=True) and records the guard's mean
+    weight per episode (its first seed, one condition per suite)."""
+    from agents.evaluation import RunEvaluator
+
+    full = lb.learned_rows()
+    monkeypatch.setattr(lb, "learned_rows", lambda: [{**r, "runs": r["runs"][:1]} for r in full])
+    name = f"{lb.GUARDED_GROUPS[0]}{lb.GUARDED}"
+    out = tmp_path / "board"
+    assert lb.main(["--only", name, "--limit", "1", "--no-figures", "--out", str(out)]) == 0
+    row = _row(json.loads((out / "leaderboard.json").read_text()), name)
+    suite = lb.SUITES[0]
+    sc, c = load(suite)[0], load_data(suite)["conditions"][0]
+    (m,) = RunEvaluator(ROOT / row["runs"][0], guard=True).evaluate(sc, [int(c["seed"])])
+    assert row["scores"][suite]["Az"][0] == [m["Az"]]
+    assert row["scores"][suite]["guard_weight_mean"][0] == [m["guard_weight_mean"]]
+    assert 0.0 <= m["guard_weight_mean"] <= 1.0
 
 
 def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_twins():

@@ -5,6 +5,7 @@ inside the envelope and the loop outside it, bit for bit."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from scipy.integrate import quad
 
 import hydro_env  # noqa: F401  (registers HydroServo-v0)
-from agents.evaluation import PolicyError, evaluate
+from agents.evaluation import PolicyError, RunEvaluator, evaluate
 from agents.reference_guard import (
     GUARD_STAT_KEYS,
     GuardConfig,
@@ -161,3 +162,40 @@ def test_the_guard_is_silent_on_the_training_suite_and_acts_off_it() -> None:
 
     assert all(np.all(w == 1.0) for w in weights("envelope-v0"))
     assert any(np.any(w < 1.0) for w in weights("envelope-ood-v0"))
+
+
+def test_a_latched_weight_never_rises_again() -> None:
+    rates = np.array([[0.05, 0.1], [0.1125, 0.1], [0.05, 0.1], [0.2, 0.1], [0.05, 0.1]])
+    fade = ReferenceEnvelope(0.1, 0.4, "test", GuardConfig(fade=0.25))
+    latched = ReferenceEnvelope(0.1, 0.4, "test", GuardConfig(fade=0.25, latch=True))
+    np.testing.assert_allclose(guard_weights(rates, fade), [1.0, 0.5, 1.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(guard_weights(rates, latched), [1.0, 0.5, 0.5, 0.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.costly(8)
+def test_the_fresh_draws_study_plays_every_mode(tmp_path) -> None:
+    """experiments.studies.guard_fresh_draws on one fresh draw (where the guard acts): its guarded
+    episode is RunEvaluator(guard=True)'s, the latch changes nothing where the weight never rises, the
+    loop's median against itself is 0, and the file holds what the call returns."""
+    import json
+
+    from experiments.studies import guard_fresh_draws as study
+
+    group = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
+             / "SAC-residual-ref-on-loop-activity-300k")
+    out = tmp_path / "g.json"
+    res = study.main(["--runs", str(group), "--draws", "1", "--out", str(out)])
+    f = res["fresh"]
+    assert json.loads(out.read_text())["fresh"]["agent_Az"] == f["agent_Az"]
+    assert len(f["agent_Az"]) == 5 and f["loop"]["median_vs_loop_seed_mean"] == 0.0
+    sc = study.scenario_from_draw(get_family(study.OOD_FAMILY).draw(np.random.default_rng(study.SEED0)))
+    envelope = training_envelope("envelope-random")
+    w = guard_weights(reference_rates(sc.reference, sc.duration, GuardConfig()), envelope)
+    assert 0.0 < f["guard_steady_weight"][0] < 1.0 or w.min() < 1.0  # the guard acts on this draw
+    assert f["guarded_Az"] != f["agent_Az"]
+    if np.all(np.diff(w) <= 0.0):  # a weight that never rises: the latch changes nothing, bit for bit
+        assert f["latched_Az"] == f["guarded_Az"]
+    # the study's guarded episode is RunEvaluator(guard=True)'s
+    (m,) = RunEvaluator(group / "seed0", guard=True).evaluate(sc, [study.SEED0])
+    assert f["guarded_Az"][0] == [m["Az"]]
+    assert res["suites"]["envelope-v0"]["touched"] == 0

@@ -1,7 +1,7 @@
 """The reference-envelope guard (agents.reference_guard): its envelope, where it acts, and what it gives
 on off-distribution draws that are not the suite.
 
-    python -m experiments.studies.reference_guard --runs results/B/runs/GROUP [--draws 32]
+    python -m experiments.studies.guard_fresh_draws --runs results/B/runs/GROUP [--draws 32]
         [--out FILE.json]
 
 - The envelope of ``envelope-random`` (the family the runs trained on), as the guard measures it.
@@ -10,7 +10,8 @@ on off-distribution draws that are not the suite.
 - Fresh off-distribution draws: ``--draws`` draws of ``envelope-ood`` (seeds 50,000 on: neither the
   suites' nor any seed a run was trained, chosen or tuned on), each played once (noise seeded by
   the draw's seed) by C1-AW, by the loop (each run's own prior, a = 0, as agents.selection compares),
-  and by each run's agent without and with the guard. Per agent: the median Az over the loop's
+  and by each run's agent without the guard, with it (``guarded``) and with the latched guard
+  (``latched``: the weight never rises again within an episode). Per agent: the median Az over the loop's
   (mean over seeds and their range), the win rate against the loop, the pairs more than 10 % above
   C1-AW and the worst ratio to it, and the episodes that left the bounds where C1-AW did not.
 
@@ -20,6 +21,7 @@ Prints a Markdown summary; ``--out`` writes the figures as JSON. The study of do
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -59,19 +61,23 @@ def suite_weights(envelope: Any) -> dict[str, Any]:
     return out
 
 
+MODES = ("loop", "agent", "guarded", "latched")
+
+
 def play(run: RunEvaluator, scenarios: list[Any], seeds: list[int], mode: str) -> list[dict[str, Any]]:
-    """One episode per draw: ``mode`` "loop" (a = 0), "agent" or "guarded"."""
+    """One episode per draw: ``mode`` one of :data:`MODES` (loop: a = 0)."""
     out = []
     for sc, seed in zip(scenarios, seeds):
         env = run.env(sc)
-        if mode == "guarded":
-            env = GuardedEnv(env, run.envelope)
+        if mode in ("guarded", "latched"):
+            env = GuardedEnv(env, dataclasses.replace(
+                run.envelope, config=dataclasses.replace(run.envelope.config, latch=mode == "latched")))
         try:
             (m,) = evaluate_policy(env, None if mode == "loop" else run.act, [seed])
         finally:
             env.close()
         out.append({"Az": float(m["Az"]), "violated": bool(m["violated"]),
-                    **({"guard_weight_mean": m["guard_weight_mean"]} if mode == "guarded" else {})})
+                    **({"guard_weight_mean": m["guard_weight_mean"]} if "guard_weight_mean" in m else {})})
     return out
 
 
@@ -95,7 +101,7 @@ def fresh_draws(run_dirs: list[Path], n: int) -> dict[str, Any]:
     base = [scripted_result(BASE, sc, s) for sc, s in zip(scenarios, seeds)]
     base_az = np.array([b["Az"] for b in base])
     base_viol = np.array([bool(b["violated"]) for b in base])
-    per: dict[str, list[list[dict[str, Any]]]] = {"loop": [], "agent": [], "guarded": []}
+    per: dict[str, list[list[dict[str, Any]]]] = {m: [] for m in MODES}
     for d in run_dirs:
         run = RunEvaluator(d, guard=True)
         for mode in per:
@@ -106,10 +112,8 @@ def fresh_draws(run_dirs: list[Path], n: int) -> dict[str, Any]:
     return {"family": OOD_FAMILY, "seeds": seeds, "runs": [str(d) for d in run_dirs],
             "guard_steady_weight": weights, "C1-AW_Az": base_az.tolist(),
             "loop_Az": arr["loop"].tolist(), "agent_Az": arr["agent"].tolist(),
-            "guarded_Az": arr["guarded"].tolist(),
-            "loop": figures(arr["loop"], viol["loop"], arr["loop"], base_az, base_viol),
-            "agent": figures(arr["agent"], viol["agent"], arr["loop"], base_az, base_viol),
-            "guarded": figures(arr["guarded"], viol["guarded"], arr["loop"], base_az, base_viol)}
+            **{f"{m}_Az": arr[m].tolist() for m in MODES if m != "loop"},
+            **{m: figures(arr[m], viol[m], arr["loop"], base_az, base_viol) for m in MODES}}
 
 
 def markdown(res: dict[str, Any]) -> str:
@@ -124,7 +128,7 @@ def markdown(res: dict[str, Any]) -> str:
     lines += ["", f"Fresh draws of {f['family']} (seeds {f['seeds'][0]}-{f['seeds'][-1]}), {len(f['runs'])} "
               "seeds:", "", "| row | median vs loop (seed mean [range]) | win rate vs loop | pairs > 1.1 x "
               "C1-AW | worst ratio to C1-AW | bounds left (C1-AW inside) |", "|---|---|---|---|---|---|"]
-    for row in ("loop", "agent", "guarded"):
+    for row in MODES:
         x = f[row]
         lo, hi = x["median_vs_loop_seed_range"]
         med = f"{100 * x['median_vs_loop_seed_mean']:+.1f} % [{100 * lo:+.1f}, {100 * hi:+.1f}]"
@@ -135,7 +139,7 @@ def markdown(res: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    ap = argparse.ArgumentParser(prog="python -m experiments.studies.reference_guard",
+    ap = argparse.ArgumentParser(prog="python -m experiments.studies.guard_fresh_draws",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=Path, required=True, help="a group's folder of runs (seed0, seed1, ...)")
     ap.add_argument("--draws", type=int_arg(1, 1000), default=32)
