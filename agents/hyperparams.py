@@ -40,6 +40,18 @@ C = TypeVar("C", bound="SACConfig")
 ALGOS = ("sb3", "sbx")
 
 
+def optional_config(name: str, value: Any, cls: type) -> Any:
+    """The settings an option ``name=`` asks for: None for False/None (off), ``cls()`` (the defaults)
+    for True, or the ``cls`` instance given; anything else raises TypeError naming the option."""
+    if value is None or value is False:
+        return None
+    if value is True:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    raise TypeError(f"{name} = {value!r} is not accepted: True, False or a {cls.__name__}")
+
+
 def check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
     """``value`` if it is an int (not a bool) in [low, high], else TypeError / ValueError naming it."""
     if isinstance(value, bool) or not isinstance(value, int):

@@ -37,8 +37,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.hyperparams import check_int
-from agents.residual import ResidualEnv
+from agents.hyperparams import check_int, optional_config
+from agents.residual import ResidualWrapper
 from hydro_env.env import action_value
 from hydro_env.reference import Reference, reference_from_dict, reference_grid
 from hydro_env.saturation import clip_unit
@@ -82,13 +82,7 @@ class GuardConfig:
 
 def guard_config(guard: bool | GuardConfig | None) -> GuardConfig | None:
     """None or False: no guard; True: the default settings; a GuardConfig as it is."""
-    if guard is None or guard is False:
-        return None
-    if guard is True:
-        return GuardConfig()
-    if isinstance(guard, GuardConfig):
-        return guard
-    raise ValueError(f"guard = {guard!r} must be True, False, None or a GuardConfig")
+    return optional_config("guard", guard, GuardConfig)
 
 
 @dataclass(frozen=True)
@@ -152,16 +146,7 @@ def training_envelope(family: str, config: GuardConfig = GuardConfig()) -> Refer
     return ReferenceEnvelope(float(peak[0]), float(peak[1]), family, config)
 
 
-def _residual_env(env: gym.Env) -> ResidualEnv:
-    e = env
-    while not isinstance(e, ResidualEnv):
-        if not isinstance(e, gym.Wrapper):
-            raise TypeError(f"GuardedEnv wraps a ResidualEnv (or a wrapper of one), got {type(env).__name__}")
-        e = e.env
-    return e
-
-
-class GuardedEnv(gym.Wrapper):
+class GuardedEnv(ResidualWrapper):
     """A residual environment (or the safety supervisor's wrapper of one) whose agent's action is
     scaled by the guard's weight w (module docstring) at each agent step. ``last_weight`` is the w
     of the last step; :meth:`episode_stats` gives the episode's mean w and the fraction of its steps
@@ -169,7 +154,6 @@ class GuardedEnv(gym.Wrapper):
 
     def __init__(self, env: gym.Env, envelope: ReferenceEnvelope) -> None:
         super().__init__(env)
-        self.residual = _residual_env(env)
         if abs(self.residual.agent_period - envelope.config.period_s) > 1e-12:
             raise ValueError(f"the guard's period_s = {envelope.config.period_s} s is not the env's agent "
                              f"period {self.residual.agent_period} s")
@@ -202,12 +186,3 @@ class GuardedEnv(gym.Wrapper):
         w = self._w[:self._k]
         return dict(zip(GUARD_STAT_KEYS, (float(w.mean()) if len(w) else 1.0,
                                           float(np.mean(w < 1.0)) if len(w) else 0.0)))
-
-    # the ResidualEnv's attributes that the evaluation loops read
-    @property
-    def base_env(self):  # noqa: ANN201 (HydroServoEnv)
-        return self.residual.base_env
-
-    @property
-    def last_block(self) -> np.ndarray:
-        return self.residual.last_block

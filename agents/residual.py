@@ -381,6 +381,30 @@ class ResidualEnv(gym.Wrapper):
 CHANNEL_CODE = {"voltage": 0, "reference": 1, "none": 2}
 
 
+class ResidualWrapper(gym.Wrapper):
+    """A wrapper of a :class:`ResidualEnv` (directly or through other wrappers) that the evaluation
+    loops read as the ResidualEnv itself: ``residual`` is that env, and ``base_env`` and
+    ``last_block`` are its own (agents.supervisor, agents.reference_guard)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        e = env
+        while not isinstance(e, ResidualEnv):
+            if not isinstance(e, gym.Wrapper):
+                raise TypeError(f"{type(self).__name__} wraps a ResidualEnv (or a wrapper of one), got "
+                                f"{type(env).__name__}")
+            e = e.env
+        self.residual: ResidualEnv = e
+
+    @property
+    def base_env(self) -> HydroServoEnv:
+        return self.residual.base_env
+
+    @property
+    def last_block(self) -> np.ndarray:
+        return self.residual.last_block
+
+
 def check_error_activity(tau_s: float, window_s: float, agent_period: float | None = None
                          ) -> tuple[float, float]:
     """(error_activity_s, error_activity_window_s) as floats: 0 (none) or at least the agent period

@@ -30,12 +30,11 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from agents.controller import ScriptedController, make_controller
-from agents.hyperparams import check_int
-from agents.residual import CHANNEL_CODE, ResidualEnv, residual_block
+from agents.hyperparams import check_int, optional_config
+from agents.residual import CHANNEL_CODE, ResidualEnv, ResidualWrapper, residual_block
 from hydro_env.core import N_NORMALS, N_OUT, O_MARGIN, STATUS_OK
 from hydro_env.disturbance import Disturbance
 from hydro_env.dynamics import WORK_SHAPE
@@ -89,13 +88,7 @@ class SupervisorConfig:
 def supervisor_config(supervisor: bool | SupervisorConfig | None) -> SupervisorConfig | None:
     """The settings an option ``supervisor=`` asks for: None for False/None (no supervisor), the
     defaults for True, or the SupervisorConfig given."""
-    if supervisor is None or supervisor is False:
-        return None
-    if supervisor is True:
-        return SupervisorConfig()
-    if isinstance(supervisor, SupervisorConfig):
-        return supervisor
-    raise TypeError(f"supervisor = {supervisor!r} is not accepted: True, False or a SupervisorConfig")
+    return optional_config("supervisor", supervisor, SupervisorConfig)
 
 
 # ----------------------------------------------------------------------------- compiled prediction
@@ -296,7 +289,7 @@ class Supervisor:
         return float(b), float(self._out[2]), float(self._out[0]), int(self._out[1])
 
 
-class SupervisedEnv(gym.Wrapper):
+class SupervisedEnv(ResidualWrapper):
     """A ResidualEnv whose agent actions pass through a :class:`Supervisor`.
 
     ``info["supervisor_intervened"]`` (bool), ``info["supervisor_brake"]`` (0 or +-1) and
@@ -307,7 +300,6 @@ class SupervisedEnv(gym.Wrapper):
 
     def __init__(self, env: ResidualEnv, config: SupervisorConfig | None = None) -> None:
         super().__init__(env)
-        self.residual: ResidualEnv = env
         self.supervisor = Supervisor(env, config)
         self._u_last = 0.0
         self._stats = np.zeros(5)  # steps, interventions, brakes, correction sum, cost sum [ns]
@@ -379,12 +371,3 @@ class SupervisedEnv(gym.Wrapper):
                 "mean_correction": float(s[3] / n), "step_cost_us": float(s[4] / n / 1e3),
                 "step_cost_median_us": float(np.median(self._costs) / 1e3) if self._costs else 0.0,
                 "agent_steps": int(s[0])}
-
-    # the ResidualEnv's attributes that the evaluation loops read
-    @property
-    def base_env(self):  # noqa: ANN201 (HydroServoEnv)
-        return self.residual.base_env
-
-    @property
-    def last_block(self) -> np.ndarray:
-        return self.residual.last_block

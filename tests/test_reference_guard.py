@@ -78,7 +78,7 @@ def test_the_envelope_bounds_its_draws_and_is_reached() -> None:
 def test_bad_settings_are_refused(bad: dict, word: str) -> None:
     with pytest.raises(ValueError, match=word):
         GuardConfig(**bad)
-    with pytest.raises(ValueError, match="guard"):
+    with pytest.raises(TypeError, match="guard"):
         guard_config("yes")
 
 
