@@ -7,8 +7,11 @@
 - ``example3-ood`` and ``mismatch-ood``: wider ranges, out of the two families' distribution:
   starts farther from the reference, faster and larger references, larger mismatch, a slower valve.
 
-- ``envelope-random`` and ``envelope-ood`` (:data:`MIXTURES`): the two pairs mixed, as the envelope
-  suites mix them.
+- ``example3-broad`` and ``mismatch-broad``: a broader training family (issue 33, not a test): each
+  range spans the training family's and reaches halfway to the ood family's (geometrically for the
+  log-uniform ones), so the ood families still hold conditions outside it.
+- ``envelope-random``, ``envelope-ood`` and ``envelope-broad`` (:data:`MIXTURES`): the pairs mixed, as
+  the envelope suites mix them.
 
 Every range stays inside what the scenarios accept (checked when a family is built) and keeps every
 reference inside Example 3's bounds (|yd| <= 0.05 m against F1, F2 >= 0.2 m).
@@ -47,6 +50,11 @@ START = (("y0", Uniform(-0.1, 0.1)), ("v0", Uniform(-0.05, 0.05)))
 START_OOD = (("y0", Uniform(-0.2, 0.2)), ("v0", Uniform(-0.1, 0.1)))
 REFS = _references(0.02, 0.5 * PI, 1.5 * PI, 0.5, 0.3)
 REFS_OOD = _references(0.05, 0.3 * PI, 3.0 * PI, 0.25, 0.15)
+# the broad training family's: each range spans the training family's and reaches halfway to the ood
+# family's (geometric halfway for the log-uniform valve bandwidth); the Stribeck peak's is the halfway
+# range alone (110-155 N), since it may not fall below the Coulomb force (up to 110 N here)
+START_BROAD = (("y0", Uniform(-0.15, 0.15)), ("v0", Uniform(-0.075, 0.075)))
+REFS_BROAD = _references(0.035, 0.4 * PI, 2.25 * PI, 0.375, 0.225)
 
 PLANT = (("mismatch_flow_gain", Uniform(0.8, 1.0)), ("mismatch_bulk_modulus", Uniform(0.7, 1.0)),
          ("mismatch_mass", Uniform(0.9, 1.2)), ("mismatch_leakage", Uniform(1.0, 2.0)),
@@ -62,6 +70,14 @@ PLANT_OOD = (("mismatch_flow_gain", Uniform(0.6, 1.1)), ("mismatch_bulk_modulus"
              ("viscous_friction", Uniform(0.0, 100.0)), ("valve_bandwidth_hz", LogUniform(20.0, 80.0)),
              ("force_amp", Uniform(0.0, 80.0)), ("force_omega", LogUniform(0.3 * PI, 4.0 * PI)),
              ("flow_amp", Uniform(0.0, 8e-6)), ("flow_omega", LogUniform(0.3 * PI, 4.0 * PI)))
+
+PLANT_BROAD = (("mismatch_flow_gain", Uniform(0.7, 1.05)), ("mismatch_bulk_modulus", Uniform(0.6, 1.1)),
+               ("mismatch_mass", Uniform(0.85, 1.35)), ("mismatch_leakage", Uniform(1.0, 2.5)),
+               ("mismatch_damping", Uniform(0.9, 1.75)),
+               ("coulomb_force", Uniform(10.0, 110.0)), ("stribeck_force", Uniform(110.0, 155.0)),
+               ("viscous_friction", Uniform(10.0, 80.0)), ("valve_bandwidth_hz", LogUniform(40.0, 400.0)),
+               ("force_amp", Uniform(0.0, 60.0)), ("force_omega", LogUniform(0.4 * PI, 3.0 * PI)),
+               ("flow_amp", Uniform(0.0, 6e-6)), ("flow_omega", LogUniform(0.4 * PI, 3.0 * PI)))
 
 FAMILIES: dict[str, ScenarioFamily] = {
     "example3-random": ScenarioFamily(
@@ -79,6 +95,14 @@ FAMILIES: dict[str, ScenarioFamily] = {
         "mismatch-ood", "mismatch", START_OOD + NOISE + PLANT_OOD, REFS_OOD,
         "mismatch-random with farther starts, faster references, larger mismatch and friction and a "
         "slower valve (20-80 Hz)."),
+    "example3-broad": ScenarioFamily(
+        "example3-broad", "example3", START_BROAD + NOISE, REFS_BROAD,
+        "example3-random with each start and reference range halfway to example3-ood's: a broader "
+        "training family (issue 33), not a test."),
+    "mismatch-broad": ScenarioFamily(
+        "mismatch-broad", "mismatch", START_BROAD + NOISE + PLANT_BROAD, REFS_BROAD,
+        "mismatch-random with each range halfway to mismatch-ood's (valve 40-400 Hz): a broader "
+        "training family (issue 33), not a test."),
 }
 
 
@@ -91,6 +115,10 @@ MIXTURES: dict[str, FamilyMixture] = {
     "envelope-ood": FamilyMixture(
         "envelope-ood", (FAMILIES["example3-ood"], FAMILIES["mismatch-ood"]),
         "example3-ood or mismatch-ood, one of the two at each draw: what envelope-ood-v0 samples."),
+    "envelope-broad": FamilyMixture(
+        "envelope-broad", (FAMILIES["example3-broad"], FAMILIES["mismatch-broad"]),
+        "example3-broad or mismatch-broad, one of the two at each draw: a broader training family "
+        "(issue 33), halfway between envelope-random and envelope-ood."),
 }
 FAMILY_NAMES = (*FAMILIES, *MIXTURES)
 
