@@ -44,7 +44,6 @@ from hydro_env.reference import Reference, reference_from_dict, reference_grid
 from hydro_env.saturation import clip_unit
 from hydro_env.validation import check_fields, check_range
 
-RATE_FIELDS = ("velocity_rms_mps", "acceleration_rms_mps2")  # the rates, in the order of reference_rates
 # per-episode figures of :meth:`GuardedEnv.episode_stats`, and what a guarded suite row carries
 GUARD_STAT_KEYS = ("guard_weight_mean", "guard_rate")
 # the envelope's draws: a seed range of its own (selection's validation draws start at 40,000, the
@@ -176,7 +175,11 @@ class GuardedEnv(ResidualWrapper):
         k = self.residual.base_env.step_index // self.residual.hold
         w = float(self._w[min(k, len(self._w) - 1)]) if len(self._w) else 1.0
         if w < 1.0:
-            action = np.array([w * clip_unit(action_value(action))], dtype=np.float32)
+            a = np.asarray(action, dtype=float).reshape(-1)
+            # a malformed or non-finite action passes as it came: the env beneath refuses it, or the
+            # supervisor replaces it by its fallback, as without the guard
+            if a.shape == (1,) and math.isfinite(a[0]):
+                action = np.array([w * clip_unit(action_value(action))], dtype=np.float32)
         self._k = k + 1
         self.last_weight = w
         return self.env.step(action)

@@ -199,3 +199,20 @@ def test_the_fresh_draws_study_plays_every_mode(tmp_path) -> None:
     (m,) = RunEvaluator(group / "seed0", guard=True).evaluate(sc, [study.SEED0])
     assert f["guarded_Az"][0] == [m["Az"]]
     assert res["suites"]["envelope-v0"]["touched"] == 0
+
+
+def test_a_non_finite_action_reaches_the_supervisor_as_it_came() -> None:
+    """Guarded outside the supervisor, a NaN action where the guard scales (w < 1) is the supervisor's to
+    replace, as without the guard: the step gives the fallback, and its periods are finite."""
+    from agents.supervisor import SupervisedEnv
+
+    env = GuardedEnv(SupervisedEnv(_loop_env(FAST)), ENVELOPE)
+    env.reset(seed=2)
+    for _ in range(5):
+        obs, _, terminated, _, info = env.step(np.array([np.nan], dtype=np.float32))
+        assert env.last_weight == 0.0 and np.all(np.isfinite(obs)) and np.all(np.isfinite(env.last_block))
+        assert not terminated
+    with pytest.raises(ValueError):  # and without a supervisor the env refuses it, guard or not
+        plain = GuardedEnv(_loop_env(FAST), ENVELOPE)
+        plain.reset(seed=2)
+        plain.step(np.array([np.nan], dtype=np.float32))
