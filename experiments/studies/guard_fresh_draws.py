@@ -2,18 +2,21 @@
 on off-distribution draws that are not the suite.
 
     python -m experiments.studies.guard_fresh_draws --runs results/B/runs/GROUP [--draws 32]
-        [--out FILE.json]
+        [--family envelope-ood] [--seed0 50000] [--out FILE.json]
 
-- The envelope of ``envelope-random`` (the family the runs trained on), as the guard measures it.
+- The envelope of the family the runs trained on, as the guard measures it.
 - Where the guard acts on each frozen suite: per condition the mean weight w over the steady window,
   from the condition's reference alone (no episode is played: w does not depend on the agent).
 - Fresh off-distribution draws: ``--draws`` draws of ``envelope-ood`` (seeds 50,000 on: neither the
-  suites' nor any seed a run was trained, chosen or tuned on), each played once (noise seeded by
+  suites' nor any seed a run was trained, chosen or tuned on; or of ``--family`` from ``--seed0``,
+  e.g. the validation draws of another family, to compare groups trained on different families on
+  the same draws), each played once (noise seeded by
   the draw's seed) by C1-AW, by the loop (each run's own prior, a = 0, as agents.selection compares),
   and by each run's agent without the guard, with it (``guarded``) and with the latched guard
   (``latched``: the weight never rises again within an episode). Per agent: the median Az over the loop's
   (mean over seeds and their range), the win rate against the loop, the pairs more than 10 % above
-  C1-AW and the worst ratio to it, and the episodes that left the bounds where C1-AW did not.
+  C1-AW and the worst ratio to it, the episodes that left the bounds where C1-AW did not, and the
+  geometric mean of Az over the loop's (agents.selection's figure; mean over seeds and their range).
 
 Prints a Markdown summary; ``--out`` writes the figures as JSON. The study of docs/beyond-the-loop.md.
 """
@@ -30,13 +33,12 @@ import numpy as np
 
 from agents.cli_args import int_arg, out_file_arg
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
-from agents.reference_guard import GuardConfig, GuardedEnv, guard_weights, reference_rates, training_envelope
+from agents.reference_guard import GuardedEnv, guard_weights, reference_rates
 from hydro_env.atomic import atomic_write_json
-from hydro_env.families import get_family
+from hydro_env.families import FAMILY_NAMES, get_family
 from hydro_env.family import scenario_from_draw
 from hydro_env.suites import load, load_data
 
-FAMILY = "envelope-random"
 OOD_FAMILY = "envelope-ood"
 SEED0 = 50_000
 SUITES = ("envelope-v0", "envelope-ood-v0")
@@ -86,7 +88,10 @@ def figures(az: np.ndarray, viol: np.ndarray, loop: np.ndarray, base: np.ndarray
     """Seeds x draws of an agent against the loop (seeds x draws) and C1-AW (draws)."""
     med = np.median(az, axis=1) / np.median(loop, axis=1) - 1.0
     ratio = az / base[None, :]
-    return {"median_vs_loop_seed_mean": float(med.mean()), "median_vs_loop_seed_range": [float(med.min()),
+    geo = np.exp(np.mean(np.log(np.maximum(az, 1e-300) / np.maximum(loop, 1e-300)), axis=1)) - 1.0
+    return {"geo_mean_vs_loop_seed_mean": float(geo.mean()),  # agents.selection's figure, per seed
+            "geo_mean_vs_loop_seed_range": [float(geo.min()), float(geo.max())],
+            "median_vs_loop_seed_mean": float(med.mean()), "median_vs_loop_seed_range": [float(med.min()),
                                                                                           float(med.max())],
             "win_rate_vs_loop": float(np.mean(az < loop)),
             "pairs_worse_than_base_by_10pct": int(np.sum(ratio > 1.0 + WORSE_BY)),
@@ -94,9 +99,9 @@ def figures(az: np.ndarray, viol: np.ndarray, loop: np.ndarray, base: np.ndarray
             "bounds_left_where_base_inside": int(np.sum(viol & ~base_viol[None, :]))}
 
 
-def fresh_draws(run_dirs: list[Path], n: int) -> dict[str, Any]:
-    fam = get_family(OOD_FAMILY)
-    seeds = [SEED0 + i for i in range(n)]
+def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: int = SEED0) -> dict[str, Any]:
+    fam = get_family(family)
+    seeds = [seed0 + i for i in range(n)]
     scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
     base = [scripted_result(BASE, sc, s) for sc, s in zip(scenarios, seeds)]
     base_az = np.array([b["Az"] for b in base])
@@ -109,7 +114,7 @@ def fresh_draws(run_dirs: list[Path], n: int) -> dict[str, Any]:
     arr = {m: np.array([[x["Az"] for x in r] for r in per[m]]) for m in per}
     viol = {m: np.array([[x["violated"] for x in r] for r in per[m]]) for m in per}
     weights = [steady_weight(sc, run.envelope) for sc in scenarios]
-    return {"family": OOD_FAMILY, "seeds": seeds, "runs": [str(d) for d in run_dirs],
+    return {"family": family, "seeds": seeds, "runs": [str(d) for d in run_dirs],
             "guard_steady_weight": weights, "C1-AW_Az": base_az.tolist(),
             "loop_Az": arr["loop"].tolist(), "agent_Az": arr["agent"].tolist(),
             **{f"{m}_Az": arr[m].tolist() for m in MODES if m != "loop"},
@@ -126,13 +131,17 @@ def markdown(res: dict[str, Any]) -> str:
                      f"(shut, w = 0 over the whole steady window, on {s['shut']}).")
     f = res["fresh"]
     lines += ["", f"Fresh draws of {f['family']} (seeds {f['seeds'][0]}-{f['seeds'][-1]}), {len(f['runs'])} "
-              "seeds:", "", "| row | median vs loop (seed mean [range]) | win rate vs loop | pairs > 1.1 x "
-              "C1-AW | worst ratio to C1-AW | bounds left (C1-AW inside) |", "|---|---|---|---|---|---|"]
+              "seeds:", "", "| row | geo mean vs loop (seed mean [range]) | median vs loop (seed mean "
+              "[range]) | win rate vs loop | pairs > 1.1 x C1-AW | worst ratio to C1-AW | bounds left "
+              "(C1-AW inside) |",
+              "|---|---|---|---|---|---|---|"]
     for row in MODES:
         x = f[row]
         lo, hi = x["median_vs_loop_seed_range"]
         med = f"{100 * x['median_vs_loop_seed_mean']:+.1f} % [{100 * lo:+.1f}, {100 * hi:+.1f}]"
-        lines.append(f"| {row} | {med} | {x['win_rate_vs_loop']:.2f} | "
+        glo, ghi = x["geo_mean_vs_loop_seed_range"]
+        geo = f"{100 * x['geo_mean_vs_loop_seed_mean']:+.1f} % [{100 * glo:+.1f}, {100 * ghi:+.1f}]"
+        lines.append(f"| {row} | {geo} | {med} | {x['win_rate_vs_loop']:.2f} | "
                      f"{x['pairs_worse_than_base_by_10pct']} of {x['pairs']} | "
                      f"{x['worst_ratio_to_base']:.2f} | {x['bounds_left_where_base_inside']} |")
     return "\n".join(lines) + "\n"
@@ -143,6 +152,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=Path, required=True, help="a group's folder of runs (seed0, seed1, ...)")
     ap.add_argument("--draws", type=int_arg(1, 1000), default=32)
+    ap.add_argument("--family", default=OOD_FAMILY, choices=FAMILY_NAMES,
+                    help=f"the family the draws come from (default {OOD_FAMILY})")
+    ap.add_argument("--seed0", type=int_arg(0), default=SEED0,
+                    help=f"the first draw's seed (default {SEED0})")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
     run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
@@ -150,9 +163,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if not run_dirs:
         ap.error(f"--runs {str(a.runs)!r} holds no run folders")
     t0 = time.perf_counter()
-    envelope = training_envelope(FAMILY, GuardConfig())
+    envelope = RunEvaluator(run_dirs[0], guard=True).envelope  # the runs' training family's
     res = {"envelope": envelope.to_dict(), "suites": suite_weights(envelope),
-           "fresh": fresh_draws(run_dirs, a.draws)}
+           "fresh": fresh_draws(run_dirs, a.draws, a.family, a.seed0)}
     res["wall_s"] = time.perf_counter() - t0
     print(markdown(res), end="")
     if a.out is not None:
