@@ -77,7 +77,8 @@ BENCHMARK = ROOT / "results" / "generalization"
 # the committed generalisation benchmarks whose learned groups are rows: the main one, then each
 # variant that entered the board (one entry each; docs/beyond-the-loop.md for the variants)
 BENCHMARKS = (BENCHMARK, ROOT / "results" / "generalization-loop-activity",
-              ROOT / "results" / "generalization-loop-activity-300k")
+              ROOT / "results" / "generalization-loop-activity-300k",
+              ROOT / "results" / "generalization-broad-300k")
 COMMITTED = ROOT / "results" / "leaderboard" / "leaderboard.json"
 RANK_ON = "iqm_Az"
 INTERVAL_STATS = {"median_Az": "median", "iqm_Az": "iqm", "mean_Az": "mean", "cvar10_Az": "cvar10"}
