@@ -56,53 +56,56 @@ REFS_OOD = _references(0.05, 0.3 * PI, 3.0 * PI, 0.25, 0.15)
 START_BROAD = (("y0", Uniform(-0.15, 0.15)), ("v0", Uniform(-0.075, 0.075)))
 REFS_BROAD = _references(0.035, 0.4 * PI, 2.25 * PI, 0.375, 0.225)
 
-PLANT = (("mismatch_flow_gain", Uniform(0.8, 1.0)), ("mismatch_bulk_modulus", Uniform(0.7, 1.0)),
-         ("mismatch_mass", Uniform(0.9, 1.2)), ("mismatch_leakage", Uniform(1.0, 2.0)),
-         ("mismatch_damping", Uniform(1.0, 1.5)),
-         ("coulomb_force", Uniform(20.0, 70.0)), ("stribeck_force", Uniform(70.0, 110.0)),
-         ("viscous_friction", Uniform(20.0, 60.0)), ("valve_bandwidth_hz", LogUniform(80.0, 400.0)),
-         ("force_amp", Uniform(0.0, 40.0)), ("force_omega", LogUniform(0.5 * PI, 2.0 * PI)),
-         ("flow_amp", Uniform(0.0, 4e-6)), ("flow_omega", LogUniform(0.5 * PI, 2.0 * PI)))
-PLANT_OOD = (("mismatch_flow_gain", Uniform(0.6, 1.1)), ("mismatch_bulk_modulus", Uniform(0.5, 1.2)),
-             ("mismatch_mass", Uniform(0.8, 1.5)), ("mismatch_leakage", Uniform(1.0, 3.0)),
-             ("mismatch_damping", Uniform(0.8, 2.0)),
-             ("coulomb_force", Uniform(0.0, 150.0)), ("stribeck_force", Uniform(150.0, 200.0)),
-             ("viscous_friction", Uniform(0.0, 100.0)), ("valve_bandwidth_hz", LogUniform(20.0, 80.0)),
-             ("force_amp", Uniform(0.0, 80.0)), ("force_omega", LogUniform(0.3 * PI, 4.0 * PI)),
-             ("flow_amp", Uniform(0.0, 8e-6)), ("flow_omega", LogUniform(0.3 * PI, 4.0 * PI)))
+# the plant's fields in the order a draw consumes them; the valve bandwidth and the disturbances'
+# frequencies are log-uniform, the rest uniform
+PLANT_FIELDS = ("mismatch_flow_gain", "mismatch_bulk_modulus", "mismatch_mass", "mismatch_leakage",
+                "mismatch_damping", "coulomb_force", "stribeck_force", "viscous_friction",
+                "valve_bandwidth_hz", "force_amp", "force_omega", "flow_amp", "flow_omega")
+LOG_UNIFORM = ("valve_bandwidth_hz", "force_omega", "flow_omega")
 
-PLANT_BROAD = (("mismatch_flow_gain", Uniform(0.7, 1.05)), ("mismatch_bulk_modulus", Uniform(0.6, 1.1)),
-               ("mismatch_mass", Uniform(0.85, 1.35)), ("mismatch_leakage", Uniform(1.0, 2.5)),
-               ("mismatch_damping", Uniform(0.9, 1.75)),
-               ("coulomb_force", Uniform(10.0, 110.0)), ("stribeck_force", Uniform(110.0, 155.0)),
-               ("viscous_friction", Uniform(10.0, 80.0)), ("valve_bandwidth_hz", LogUniform(40.0, 400.0)),
-               ("force_amp", Uniform(0.0, 60.0)), ("force_omega", LogUniform(0.4 * PI, 3.0 * PI)),
-               ("flow_amp", Uniform(0.0, 6e-6)), ("flow_omega", LogUniform(0.4 * PI, 3.0 * PI)))
+
+def _plant(*ranges: tuple[float, float]) -> tuple[tuple[str, Uniform | LogUniform], ...]:
+    """The plant overrides of a family: one (low, high) range per field of PLANT_FIELDS, in order."""
+    if len(ranges) != len(PLANT_FIELDS):
+        raise ValueError(f"{len(ranges)} plant ranges given, {len(PLANT_FIELDS)} needed ({PLANT_FIELDS})")
+    return tuple((f, (LogUniform if f in LOG_UNIFORM else Uniform)(lo, hi))
+                 for f, (lo, hi) in zip(PLANT_FIELDS, ranges))
+
+
+PLANT = _plant((0.8, 1.0), (0.7, 1.0), (0.9, 1.2), (1.0, 2.0), (1.0, 1.5), (20.0, 70.0), (70.0, 110.0),
+               (20.0, 60.0), (80.0, 400.0), (0.0, 40.0), (0.5 * PI, 2.0 * PI), (0.0, 4e-6),
+               (0.5 * PI, 2.0 * PI))
+PLANT_OOD = _plant((0.6, 1.1), (0.5, 1.2), (0.8, 1.5), (1.0, 3.0), (0.8, 2.0), (0.0, 150.0), (150.0, 200.0),
+                   (0.0, 100.0), (20.0, 80.0), (0.0, 80.0), (0.3 * PI, 4.0 * PI), (0.0, 8e-6),
+                   (0.3 * PI, 4.0 * PI))
+PLANT_BROAD = _plant((0.7, 1.05), (0.6, 1.1), (0.85, 1.35), (1.0, 2.5), (0.9, 1.75), (10.0, 110.0),
+                     (110.0, 155.0), (10.0, 80.0), (40.0, 400.0), (0.0, 60.0), (0.4 * PI, 3.0 * PI),
+                     (0.0, 6e-6), (0.4 * PI, 3.0 * PI))
+
+def _pair(kind: str, start: tuple, refs: tuple, plant: tuple, example3_text: str, mismatch_text: str
+          ) -> dict[str, ScenarioFamily]:
+    """``example3-<kind>`` (the nominal plant) and ``mismatch-<kind>`` (the same ranges, plus the plant's)."""
+    return {f"example3-{kind}": ScenarioFamily(f"example3-{kind}", "example3", start + NOISE, refs,
+                                               example3_text),
+            f"mismatch-{kind}": ScenarioFamily(f"mismatch-{kind}", "mismatch", start + NOISE + plant, refs,
+                                               mismatch_text)}
+
 
 FAMILIES: dict[str, ScenarioFamily] = {
-    "example3-random": ScenarioFamily(
-        "example3-random", "example3", START + NOISE, REFS,
-        "Example 3 with random starts, references (sine, multi-sine, point-to-point, smooth random) "
-        "and noise levels."),
-    "mismatch-random": ScenarioFamily(
-        "mismatch-random", "mismatch", START + NOISE + PLANT, REFS,
-        "mismatch with random starts, references, noise, plant mismatch, friction, valve lag and "
-        "disturbances."),
-    "example3-ood": ScenarioFamily(
-        "example3-ood", "example3", START_OOD + NOISE, REFS_OOD,
-        "example3-random with farther starts and faster, larger references."),
-    "mismatch-ood": ScenarioFamily(
-        "mismatch-ood", "mismatch", START_OOD + NOISE + PLANT_OOD, REFS_OOD,
-        "mismatch-random with farther starts, faster references, larger mismatch and friction and a "
-        "slower valve (20-80 Hz)."),
-    "example3-broad": ScenarioFamily(
-        "example3-broad", "example3", START_BROAD + NOISE, REFS_BROAD,
-        "example3-random with each start and reference range halfway to example3-ood's: a broader "
-        "training family (issue 33), not a test."),
-    "mismatch-broad": ScenarioFamily(
-        "mismatch-broad", "mismatch", START_BROAD + NOISE + PLANT_BROAD, REFS_BROAD,
-        "mismatch-random with each range halfway to mismatch-ood's (valve 40-400 Hz): a broader "
-        "training family (issue 33), not a test."),
+    **_pair("random", START, REFS, PLANT,
+            "Example 3 with random starts, references (sine, multi-sine, point-to-point, smooth random) "
+            "and noise levels.",
+            "mismatch with random starts, references, noise, plant mismatch, friction, valve lag and "
+            "disturbances."),
+    **_pair("ood", START_OOD, REFS_OOD, PLANT_OOD,
+            "example3-random with farther starts and faster, larger references.",
+            "mismatch-random with farther starts, faster references, larger mismatch and friction and a "
+            "slower valve (20-80 Hz)."),
+    **_pair("broad", START_BROAD, REFS_BROAD, PLANT_BROAD,
+            "example3-random with each start and reference range halfway to example3-ood's: a broader "
+            "training family (issue 33), not a test.",
+            "mismatch-random with each range halfway to mismatch-ood's (valve 40-400 Hz): a broader "
+            "training family (issue 33), not a test."),
 }
 
 
