@@ -34,6 +34,7 @@ import numpy as np
 from agents.cli_args import int_arg, out_file_arg
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
 from agents.reference_guard import GuardedEnv, guard_weights, reference_rates
+from agents.selection import geometric_mean
 from hydro_env.atomic import atomic_write_json
 from hydro_env.families import FAMILY_NAMES, get_family
 from hydro_env.family import scenario_from_draw
@@ -88,7 +89,7 @@ def figures(az: np.ndarray, viol: np.ndarray, loop: np.ndarray, base: np.ndarray
     """Seeds x draws of an agent against the loop (seeds x draws) and C1-AW (draws)."""
     med = np.median(az, axis=1) / np.median(loop, axis=1) - 1.0
     ratio = az / base[None, :]
-    geo = np.exp(np.mean(np.log(np.maximum(az, 1e-300) / np.maximum(loop, 1e-300)), axis=1)) - 1.0
+    geo = np.array([geometric_mean(a / lp) for a, lp in zip(az, loop)]) - 1.0
     return {"geo_mean_vs_loop_seed_mean": float(geo.mean()),  # agents.selection's figure, per seed
             "geo_mean_vs_loop_seed_range": [float(geo.min()), float(geo.max())],
             "median_vs_loop_seed_mean": float(med.mean()), "median_vs_loop_seed_range": [float(med.min()),
@@ -116,8 +117,7 @@ def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: i
     weights = [steady_weight(sc, run.envelope) for sc in scenarios]
     return {"family": family, "seeds": seeds, "runs": [str(d) for d in run_dirs],
             "guard_steady_weight": weights, "C1-AW_Az": base_az.tolist(),
-            "loop_Az": arr["loop"].tolist(), "agent_Az": arr["agent"].tolist(),
-            **{f"{m}_Az": arr[m].tolist() for m in MODES if m != "loop"},
+            **{f"{m}_Az": arr[m].tolist() for m in MODES},
             **{m: figures(arr[m], viol[m], arr["loop"], base_az, base_viol) for m in MODES}}
 
 
