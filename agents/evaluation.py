@@ -20,9 +20,16 @@ import gymnasium as gym
 import numpy as np
 
 from agents.controller import make_controller
+from agents.performance_monitor import (
+    MONITOR_STAT_KEYS,
+    MonitorConfig,
+    MonitoredEnv,
+    error_level,
+    monitor_config,
+)
 from agents.policy import ScriptedPolicy
 from agents.reference_guard import GUARD_STAT_KEYS, GuardConfig, GuardedEnv, guard_config, training_envelope
-from agents.residual import ResidualEnv
+from agents.residual import ResidualEnv, ResidualWrapper
 from agents.rollout import L_E, L_T, L_U, rollout
 from agents.statistics import cvar, iqm
 from agents.supervisor import STAT_KEYS, SupervisedEnv, SupervisorConfig, supervisor_config
@@ -147,12 +154,14 @@ class RunEvaluator:
     policy only (``selected_policy.npz``, ``policy.npz``: agents.policy_file), that is loaded; it acts
     as the full model does, bit for bit. ``supervisor`` runs every episode under the safety supervisor
     (agents.supervisor); ``guard`` under the reference-envelope guard (agents.reference_guard) of the
-    run's training family, outside the supervisor.
+    run's training family, outside the supervisor; ``monitor`` under the performance monitor
+    (agents.performance_monitor), outside both.
     """
 
     def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None,
                  supervisor: bool | SupervisorConfig | None = None,
-                 guard: bool | GuardConfig | None = None) -> None:
+                 guard: bool | GuardConfig | None = None, monitor: bool | MonitorConfig | None = None
+                 ) -> None:
         from agents.training import load_run, run_model_file
 
         self.run_dir = Path(run_dir)
@@ -178,6 +187,14 @@ class RunEvaluator:
                              "envelope is its training family's")
         self.envelope = None if guard is None else training_envelope(
             cfg.family, dataclasses.replace(guard, period_s=cfg.agent_period_s))
+        # the performance monitor (agents.performance_monitor): its level, the error this agent keeps
+        # on its training family, is measured here (once per evaluator: config.draws episodes)
+        monitor = monitor_config(monitor)
+        if monitor is not None and cfg.family is None:
+            raise ValueError(f"monitor: {self.run_dir} trained on one scenario, not a family; the monitor's "
+                             "level is measured on its training family")
+        self.level = None if monitor is None else error_level(
+            self.env, self.act, cfg.family, dataclasses.replace(monitor, period_s=cfg.agent_period_s))
 
     def env(self, scenario: str | Scenario) -> ResidualEnv:
         """The run's residual environment on ``scenario``, checked against the run."""
@@ -201,6 +218,8 @@ class RunEvaluator:
             env = SupervisedEnv(env, self.supervisor)
         if self.envelope is not None:  # outside the supervisor, which then judges the guarded action
             env = GuardedEnv(env, self.envelope)
+        if self.level is not None:  # outermost: it reads the agent's own action
+            env = MonitoredEnv(env, self.level)
         try:
             return evaluate_policy(env, self.act, seeds)
         finally:
@@ -218,8 +237,8 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
         sc = env.base_env.scenario
         metrics["ended_early"] = bool(env.base_env.time < sc.duration - 0.5 * sc.control_period)
         layer = env
-        while isinstance(layer, gym.Wrapper):  # the supervisor's and the guard's episode figures
-            if isinstance(layer, SupervisedEnv | GuardedEnv):
+        while isinstance(layer, gym.Wrapper):  # the supervisor's, guard's and monitor's episode figures
+            if isinstance(layer, ResidualWrapper):
                 metrics.update(layer.episode_stats())
             layer = layer.env
         out.append(metrics)
@@ -228,11 +247,13 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
 
 def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int],
                  model_file: str | None = None, supervisor: bool | SupervisorConfig | None = None,
-                 guard: bool | GuardConfig | None = None) -> list[dict[str, Any]]:
+                 guard: bool | GuardConfig | None = None, monitor: bool | MonitorConfig | None = None
+                 ) -> list[dict[str, Any]]:
     """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`; its
     agent by default, or ``model_file``; a full model that is not kept is replaced by its slim
     policy): per-seed metrics with at least ``Az``, ``Mz``, ``violated`` and ``ended_early``."""
-    return RunEvaluator(run_dir, model_file, supervisor=supervisor, guard=guard).evaluate(scenario, seeds)
+    return RunEvaluator(run_dir, model_file, supervisor=supervisor, guard=guard, monitor=monitor
+                        ).evaluate(scenario, seeds)
 
 
 # ----------------------------------------------------------------------------- suite results
@@ -524,8 +545,8 @@ def _default_name(policy: Any, kind: str) -> str:
 def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None, limit: int | None = None,
              observation: str = "full", time_actions: bool = True,
              progress: Callable[[int, int], None] | None = None,
-             supervisor: bool | SupervisorConfig = False, guard: bool | GuardConfig = False
-             ) -> dict[str, Any]:
+             supervisor: bool | SupervisorConfig = False, guard: bool | GuardConfig = False,
+             monitor: bool | MonitorConfig = False) -> dict[str, Any]:
     """Score ``policy`` on every condition of ``suite`` (its first ``limit``), one episode each with the
     condition's seed, judged as the suite summaries are (:func:`suite_result`, :func:`aggregate`).
 
@@ -544,7 +565,10 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
     (:data:`agents.supervisor.STAT_KEYS`: ``intervention_rate``, ``mean_correction``, ...).
     ``guard`` (True, or a :class:`agents.reference_guard.GuardConfig`): a run folder's agent acts
     under the reference-envelope guard of its training family; each result adds ``guard_weight_mean``
-    and ``guard_rate``. With both, the supervisor judges the guarded action.
+    and ``guard_rate``. With both, the supervisor judges the guarded action. ``monitor`` (True, or an
+    :class:`agents.performance_monitor.MonitorConfig`): a run folder's agent acts under the
+    performance monitor, outside the guard and the supervisor; each result adds
+    ``monitor_off_fraction``, ``monitor_probes`` and ``monitor_latched``.
 
     A wrong-shaped or non-finite action, a model for another observation layout, an unknown suite or
     a policy of none of these kinds raise :class:`PolicyError` with a one-line message.
@@ -563,6 +587,8 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
         raise PolicyError(f"supervisor: supervises a run folder's agent, not a {kind} policy")
     if guard is not False and kind != "run":
         raise PolicyError(f"guard: guards a run folder's agent, not a {kind} policy")
+    if monitor is not False and kind != "run":
+        raise PolicyError(f"monitor: monitors a run folder's agent, not a {kind} policy")
     label = _default_name(policy, kind) if name is None else name
     scenarios, conditions = load(suite)[:limit], load_data(suite)["conditions"][:limit]
     timers: list[_Timed] = []
@@ -580,12 +606,13 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
             if progress is not None:
                 progress(i + 1, len(scenarios))
     elif kind == "run":
-        run = RunEvaluator(os.fspath(policy), supervisor=supervisor, guard=guard)
+        run = RunEvaluator(os.fspath(policy), supervisor=supervisor, guard=guard, monitor=monitor)
         run.act = timed(run.act)
         for i, (sc, c) in enumerate(zip(scenarios, conditions)):
             (m,) = run.evaluate(sc, [int(c["seed"])])
             results.append({**condition_result(m, sc),
-                            **{k: m[k] for k in (*STAT_KEYS, *GUARD_STAT_KEYS) if k in m}})
+                            **{k: m[k] for k in (*STAT_KEYS, *GUARD_STAT_KEYS, *MONITOR_STAT_KEYS)
+                               if k in m}})
             if progress is not None:
                 progress(i + 1, len(scenarios))
     elif kind == "residual":

@@ -142,6 +142,8 @@ class SACConfig:
     reward_baseline: str = "none"
     # minus this times |a| per agent step in the training reward (ResidualEnv, ``action_penalty``)
     action_penalty: float = 0.0
+    # minus this times |a_k - a_(k-1)| per agent step (ResidualEnv, ``action_rate_penalty``)
+    action_rate_penalty: float = 0.0
     # the training reward's error scale in the scenario's error scales (ResidualEnv,
     # ``reward_error_scales``): below 1 the reward is a log-error over the errors that matter
     reward_error_scales: float = 1.0
@@ -198,6 +200,8 @@ class SACConfig:
         set_("reward_window", check_choice("reward_window", self.reward_window, REWARD_WINDOWS))
         set_("reward_baseline", check_choice("reward_baseline", self.reward_baseline, REWARD_BASELINES))
         set_("action_penalty", check_real("action_penalty", self.action_penalty, 0.0, ACTION_PENALTY_MAX))
+        set_("action_rate_penalty", check_real("action_rate_penalty", self.action_rate_penalty, 0.0,
+                                               ACTION_PENALTY_MAX))
         set_("reward_error_scales", check_real("reward_error_scales", self.reward_error_scales,
                                                *REWARD_ERROR_SCALES_RANGE))
         if self.reward_error_scales != 1.0 and self.reward_baseline == "base":
@@ -270,7 +274,7 @@ SPEC_LATER: dict[str, Any] = {"error_mean_s": 0.0, "integral_prior_gain": 0.0, "
                               "reward_baseline": "none", "actor_net_arch": None, "residual_authority": 1.0,
                               "action_penalty": 0.0, "reward_error_scales": 1.0, "supervisor": False,
                               "error_activity_s": 0.0, "error_activity_window_s": 1.0, "residual_gate": None,
-                              **ALGO_LATER}
+                              "action_rate_penalty": 0.0, **ALGO_LATER}
 LATER_FIELDS: dict[str, Any] = {"observation": "full", "base_controller": "C1", **SPEC_LATER}
 
 

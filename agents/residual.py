@@ -49,13 +49,16 @@ clip(w s a + loop) (w a without the prior). Where the loop is already at the noi
 residual then vanishes and cannot cost; any a gives the loop there, bit for bit.
 
 Reward: the mean of the environment's rewards over the agent period (the termination penalty
-included). Four training options change it, never the observation or the action (so a run is
+included). Five training options change it, never the observation or the action (so a run is
 evaluated the same either way):
 
 - ``action_penalty`` = lambda >= 0: minus lambda |a| per agent step, a the agent's own action in
   [-1, 1] (on the integral prior, the residual on it, not the loop's part). It pulls the policy
   toward a = 0, the base controller (or the loop) alone, where the agent cannot tell that acting
   pays.
+- ``action_rate_penalty`` = mu >= 0: minus mu |a_k - a_(k-1)| per agent step (a_(-1) = 0), the
+  change of the agent's own action: it prices the high-frequency chatter of the residual, which
+  off the training plants can close a limit cycle with the valve's lag (docs/beyond-the-loop.md).
 
 - ``reward_error_scales`` = c in [1e-3, 1]: the reward's error scale in the scenario's error
   scales, r = -log(1 + |e| / (c error_scale)) per period (the environment's reward at c = 1, bit for
@@ -148,6 +151,7 @@ class ResidualEnv(gym.Wrapper):
                  error_mean_s: float = 0.0, integral_prior_gain: float = 0.0,
                  reward_window: str = "episode", reward_baseline: str = "none",
                  residual_authority: float = 1.0, action_penalty: float = 0.0,
+                 action_rate_penalty: float = 0.0,
                  reward_error_scales: float = 1.0, error_activity_s: float = 0.0,
                  error_activity_window_s: float = 1.0,
                  residual_gate: tuple[float, float] | None = None) -> None:
@@ -204,6 +208,8 @@ class ResidualEnv(gym.Wrapper):
         self.reward_window = check_choice("reward_window", reward_window, REWARD_WINDOWS)
         self.reward_baseline = check_choice("reward_baseline", reward_baseline, REWARD_BASELINES)
         self.action_penalty = check_range("action_penalty", action_penalty, 0.0, ACTION_PENALTY_MAX)
+        self.action_rate_penalty = check_range("action_rate_penalty", action_rate_penalty, 0.0,
+                                               ACTION_PENALTY_MAX)
         self.reward_error_scales = check_range("reward_error_scales", reward_error_scales,
                                                *REWARD_ERROR_SCALES_RANGE)
         if self.reward_error_scales != 1.0 and self.reward_baseline == "base":
@@ -369,6 +375,8 @@ class ResidualEnv(gym.Wrapper):
                                                                       clip_unit(u_req / c.u_max))
         if self.action_penalty > 0.0:
             reward -= self.action_penalty * abs(a)
+        if self.action_rate_penalty > 0.0:  # the change of the agent's own action since its last step
+            reward -= self.action_rate_penalty * abs(a - self._prev_a)
         self._prev_a = a
         self._update_error_mean(obs)
         info["u_base"] = self._u_base
@@ -403,6 +411,10 @@ class ResidualWrapper(gym.Wrapper):
     @property
     def last_block(self) -> np.ndarray:
         return self.residual.last_block
+
+    def episode_stats(self) -> dict[str, float]:
+        """The wrapper's figures of the episode so far (none here; each wrapper names its own)."""
+        return {}
 
 
 def check_error_activity(tau_s: float, window_s: float, agent_period: float | None = None

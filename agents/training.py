@@ -119,6 +119,7 @@ def residual_env(agent: str, scenario: str | Scenario | None, config: SACConfig,
                           "residual_gate": config.residual_gate,
                           "reward_window": config.reward_window, "reward_baseline": config.reward_baseline,
                           "action_penalty": config.action_penalty,
+                          "action_rate_penalty": config.action_rate_penalty,
                           "reward_error_scales": config.reward_error_scales,
                           "ref_amplitude": (config.reference_amplitude_error_scales * sc.error_scale
                                             if ref_amplitude is None else ref_amplitude)}

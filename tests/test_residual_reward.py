@@ -95,6 +95,24 @@ def test_the_action_penalty_subtracts_lambda_times_the_agent_s_own_action(prior)
     np.testing.assert_allclose(plain - pen, 0.3 * np.abs(actions[:len(plain)]), rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("prior", [{}, {"error_mean_s": 1.0, "integral_prior_gain": 6.0}])
+def test_the_action_rate_penalty_subtracts_mu_times_the_change_of_the_agent_s_action(prior):
+    """As the action penalty: the same trajectory, and rewards lower by exactly 0.2 |a_k - a_(k-1)|
+    (a_(-1) = 0) per step, computed here with numpy on the actions given; both penalties add."""
+    actions = np.random.default_rng(7).uniform(-1, 1, 100)
+    plain, e0, _, _ = _episode("reference", actions, seed=6, family="envelope-random", **prior)
+    pen, e1, _, _ = _episode("reference", actions, seed=6, family="envelope-random",
+                             action_rate_penalty=0.2, **prior)
+    both, _, _, _ = _episode("reference", actions, seed=6, family="envelope-random", action_penalty=0.3,
+                             action_rate_penalty=0.2, **prior)
+    for a, b in zip(e0, e1, strict=True):
+        np.testing.assert_array_equal(a, b)
+    rate = np.abs(np.diff(actions, prepend=0.0))[:len(plain)]
+    np.testing.assert_allclose(plain - pen, 0.2 * rate, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(plain - both, 0.2 * rate + 0.3 * np.abs(actions[:len(plain)]), rtol=0,
+                               atol=1e-12)
+
+
 @pytest.mark.parametrize("window", ["episode", "steady"])
 def test_the_rescaled_reward_is_the_log_error_on_the_smaller_scale(window):
     """With c = 0.01 on a family with noise and on the loop: the same trajectory as c = 1 (the reward
@@ -130,15 +148,17 @@ def test_the_rescaled_reward_refuses_the_shadow_baseline():
 
 def test_runs_pass_the_settings_to_their_env():
     cfg = ResidualSACConfig(reward_window="steady", reward_baseline="base", base_controller="C1-AW",
-                            action_penalty=0.1)
+                            action_penalty=0.1, action_rate_penalty=0.05)
     env = residual_env("sac-residual-ref", "example3", cfg, SHORT)
     assert (env.reward_window, env.reward_baseline, env.action_penalty) == ("steady", "base", 0.1)
+    assert env.action_rate_penalty == 0.05
     env = residual_env("sac-residual-ref", "example3", ResidualSACConfig(reward_error_scales=0.05), SHORT)
     assert env.reward_error_scales == 0.05
 
 
 @pytest.mark.parametrize("name, bad", [("reward_window", "transient"), ("reward_baseline", "C2"),
                                        ("action_penalty", -0.5), ("action_penalty", 11.0),
+                                       ("action_rate_penalty", -0.1), ("action_rate_penalty", 11.0),
                                        ("reward_error_scales", 0.0), ("reward_error_scales", 2.0)])
 def test_bad_settings_are_refused_by_name(name, bad):
     with pytest.raises(ValueError, match=name) as info:

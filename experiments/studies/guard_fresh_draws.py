@@ -2,7 +2,7 @@
 on off-distribution draws that are not the suite.
 
     python -m experiments.studies.guard_fresh_draws --runs results/B/runs/GROUP [--draws 32]
-        [--family envelope-ood] [--seed0 50000] [--out FILE.json]
+        [--family envelope-ood] [--seed0 50000] [--monitor] [--out FILE.json]
 
 - The envelope of the family the runs trained on, as the guard measures it.
 - Where the guard acts on each frozen suite: per condition the mean weight w over the steady window,
@@ -17,6 +17,10 @@ on off-distribution draws that are not the suite.
   (mean over seeds and their range), the win rate against the loop, the pairs more than 10 % above
   C1-AW and the worst ratio to it, the episodes that left the bounds where C1-AW did not, and the
   geometric mean of Az over the loop's (agents.selection's figure; mean over seeds and their range).
+
+With ``--monitor`` the guarded agent also plays each draw under the performance monitor
+(agents.performance_monitor), once per setting of :data:`MONITOR_MODES` (the settings tried), its
+level measured per run on its training family; the output adds each episode's monitor figures.
 
 Prints a Markdown summary; ``--out`` writes the figures as JSON. The study of docs/beyond-the-loop.md.
 """
@@ -33,6 +37,7 @@ import numpy as np
 
 from agents.cli_args import int_arg, out_file_arg
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
+from agents.performance_monitor import MONITOR_STAT_KEYS, ErrorLevel, MonitorConfig, MonitoredEnv, error_level
 from agents.reference_guard import GuardedEnv, guard_weights, reference_rates
 from agents.selection import geometric_mean
 from hydro_env.atomic import atomic_write_json
@@ -65,22 +70,38 @@ def suite_weights(envelope: Any) -> dict[str, Any]:
 
 
 MODES = ("loop", "agent", "guarded", "latched")
+# --monitor: the performance monitor's settings tried (agents.performance_monitor), each a mode of the
+# guarded agent under the monitor; "switched": latch, the loop keeps the rest from the first trip
+MONITOR_MODES = {
+    "monitored": {},  # the defaults: trip 3, probe 0.3 s, keep 0.5, refractory 1 s
+    "monitored-trip10": {"trip": 10.0},
+    "monitored-probe0.5": {"probe_s": 0.5},
+    "monitored-trip5-keep1": {"trip": 5.0, "probe_s": 0.5, "keep": 1.0},
+    "switched-trip3": {"trip": 3.0, "latch": True},
+    "switched-trip10": {"trip": 10.0, "latch": True},
+    "switched-trip20": {"trip": 20.0, "latch": True},
+}
+RECORDED = ("guard_weight_mean", *MONITOR_STAT_KEYS)
 
 
-def play(run: RunEvaluator, scenarios: list[Any], seeds: list[int], mode: str) -> list[dict[str, Any]]:
-    """One episode per draw: ``mode`` one of :data:`MODES` (loop: a = 0)."""
+def play(run: RunEvaluator, scenarios: list[Any], seeds: list[int], mode: str,
+         level: ErrorLevel | None = None) -> list[dict[str, Any]]:
+    """One episode per draw: ``mode`` one of :data:`MODES` (loop: a = 0) or of
+    :data:`MONITOR_MODES` (the guarded agent under the monitor of ``level``)."""
     out = []
     for sc, seed in zip(scenarios, seeds):
         env = run.env(sc)
-        if mode in ("guarded", "latched"):
+        if mode != "loop" and mode != "agent":
             env = GuardedEnv(env, dataclasses.replace(
                 run.envelope, config=dataclasses.replace(run.envelope.config, latch=mode == "latched")))
+        if mode in MONITOR_MODES:
+            env = MonitoredEnv(env, level)
         try:
             (m,) = evaluate_policy(env, None if mode == "loop" else run.act, [seed])
         finally:
             env.close()
         out.append({"Az": float(m["Az"]), "violated": bool(m["violated"]),
-                    **({"guard_weight_mean": m["guard_weight_mean"]} if "guard_weight_mean" in m else {})})
+                    **{k: float(m[k]) for k in RECORDED if k in m}})
     return out
 
 
@@ -100,25 +121,47 @@ def figures(az: np.ndarray, viol: np.ndarray, loop: np.ndarray, base: np.ndarray
             "bounds_left_where_base_inside": int(np.sum(viol & ~base_viol[None, :]))}
 
 
-def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: int = SEED0) -> dict[str, Any]:
+def monitor_levels(run: RunEvaluator) -> dict[str, ErrorLevel]:
+    """Each monitor mode's level for ``run``: measured once per distinct measurement setting."""
+    out: dict[str, ErrorLevel] = {}
+    measured: dict[tuple[Any, ...], float] = {}
+    for mode, settings in MONITOR_MODES.items():
+        cfg = MonitorConfig(**settings, period_s=run.config.agent_period_s)
+        key = (cfg.window_s, cfg.start_s, cfg.draws, cfg.seed0)
+        if key not in measured:
+            measured[key] = error_level(run.env, run.act, run.config.family, cfg).level_m
+        out[mode] = ErrorLevel(measured[key], run.config.family, cfg)
+    return out
+
+
+def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: int = SEED0,
+                monitor: bool = False) -> dict[str, Any]:
     fam = get_family(family)
     seeds = [seed0 + i for i in range(n)]
     scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
     base = [scripted_result(BASE, sc, s) for sc, s in zip(scenarios, seeds)]
     base_az = np.array([b["Az"] for b in base])
     base_viol = np.array([bool(b["violated"]) for b in base])
-    per: dict[str, list[list[dict[str, Any]]]] = {m: [] for m in MODES}
+    modes = (*MODES, *MONITOR_MODES) if monitor else MODES
+    per: dict[str, list[list[dict[str, Any]]]] = {m: [] for m in modes}
+    levels: list[float] = []
     for d in run_dirs:
         run = RunEvaluator(d, guard=True)
+        lv = monitor_levels(run) if monitor else {}
+        levels += [lv["monitored"].level_m] if monitor else []
         for mode in per:
-            per[mode].append(play(run, scenarios, seeds, mode))
+            per[mode].append(play(run, scenarios, seeds, mode, lv.get(mode)))
     arr = {m: np.array([[x["Az"] for x in r] for r in per[m]]) for m in per}
     viol = {m: np.array([[x["violated"] for x in r] for r in per[m]]) for m in per}
     weights = [steady_weight(sc, run.envelope) for sc in scenarios]
     return {"family": family, "seeds": seeds, "runs": [str(d) for d in run_dirs],
             "guard_steady_weight": weights, "C1-AW_Az": base_az.tolist(),
-            **{f"{m}_Az": arr[m].tolist() for m in MODES},
-            **{m: figures(arr[m], viol[m], arr["loop"], base_az, base_viol) for m in MODES}}
+            **({"monitor": {"modes": MONITOR_MODES, "level_m": levels,
+                            **{f"{m}_{k}": [[x[k] for x in r] for r in per[m]]
+                               for m in MONITOR_MODES for k in MONITOR_STAT_KEYS}}} if monitor else {}),
+            "modes": list(modes),
+            **{f"{m}_Az": arr[m].tolist() for m in modes},
+            **{m: figures(arr[m], viol[m], arr["loop"], base_az, base_viol) for m in modes}}
 
 
 def markdown(res: dict[str, Any]) -> str:
@@ -135,7 +178,7 @@ def markdown(res: dict[str, Any]) -> str:
               "[range]) | win rate vs loop | pairs > 1.1 x C1-AW | worst ratio to C1-AW | bounds left "
               "(C1-AW inside) |",
               "|---|---|---|---|---|---|---|"]
-    for row in MODES:
+    for row in f["modes"]:
         x = f[row]
         lo, hi = x["median_vs_loop_seed_range"]
         med = f"{100 * x['median_vs_loop_seed_mean']:+.1f} % [{100 * lo:+.1f}, {100 * hi:+.1f}]"
@@ -156,6 +199,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     help=f"the family the draws come from (default {OOD_FAMILY})")
     ap.add_argument("--seed0", type=int_arg(0), default=SEED0,
                     help=f"the first draw's seed (default {SEED0})")
+    ap.add_argument("--monitor", action="store_true",
+                    help="also play the guarded agent under each performance-monitor setting "
+                         "(MONITOR_MODES)")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
     run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
@@ -165,7 +211,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     envelope = RunEvaluator(run_dirs[0], guard=True).envelope  # the runs' training family's
     res = {"envelope": envelope.to_dict(), "suites": suite_weights(envelope),
-           "fresh": fresh_draws(run_dirs, a.draws, a.family, a.seed0)}
+           "fresh": fresh_draws(run_dirs, a.draws, a.family, a.seed0, a.monitor)}
     res["wall_s"] = time.perf_counter() - t0
     print(markdown(res), end="")
     if a.out is not None:
