@@ -158,8 +158,8 @@ def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: i
             "guard_steady_weight": weights, "C1-AW_Az": base_az.tolist(),
             **({"monitor": {"modes": MONITOR_MODES, "level_m": levels,
                             **{f"{m}_{k}": [[x[k] for x in r] for r in per[m]]
-                               for m in MONITOR_MODES for k in MONITOR_STAT_KEYS}}} if monitor else {}),
-            "modes": list(modes),
+                               for m in MONITOR_MODES for k in MONITOR_STAT_KEYS}},
+                "modes": list(modes)} if monitor else {}),
             **{f"{m}_Az": arr[m].tolist() for m in modes},
             **{m: figures(arr[m], viol[m], arr["loop"], base_az, base_viol) for m in modes}}
 
@@ -178,7 +178,7 @@ def markdown(res: dict[str, Any]) -> str:
               "[range]) | win rate vs loop | pairs > 1.1 x C1-AW | worst ratio to C1-AW | bounds left "
               "(C1-AW inside) |",
               "|---|---|---|---|---|---|---|"]
-    for row in f["modes"]:
+    for row in f.get("modes", MODES):
         x = f[row]
         lo, hi = x["median_vs_loop_seed_range"]
         med = f"{100 * x['median_vs_loop_seed_mean']:+.1f} % [{100 * lo:+.1f}, {100 * hi:+.1f}]"
