@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.cli_args import out_file_arg
+from agents.cli_args import int_arg, out_file_arg
 from agents.evaluation import RunEvaluator
 from hydro_env.atomic import atomic_write_json
 from hydro_env.families import FAMILY_NAMES, get_family
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(prog="python -m experiments.studies.limit_cycle",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--run", type=Path, required=True, help="a run folder (…/runs/GROUP/seedN)")
-    ap.add_argument("--draw", type=int, required=True, help="the draw's seed")
+    ap.add_argument("--draw", type=int_arg(0), required=True, help="the draw's seed")
     ap.add_argument("--family", default="envelope-ood", choices=FAMILY_NAMES)
     ap.add_argument("--window", type=float, default=0.1, help="window width [s]")
     ap.add_argument("--from", dest="t0", type=float, default=6.0, help="first window's start [s]")
