@@ -28,6 +28,11 @@ agent. It composes with agents.reference_guard and agents.supervisor: monitor th
 (``MonitoredEnv(GuardedEnv(...))``), so that it reads the agent's own action and the guard and the
 supervisor then judge the 0 it may pass. It reads only the measurement and the reference's schedule
 (through the environment's measurement), never the true plant.
+
+What it gave: on 32 fresh draws of envelope-ood, none of seven settings left fewer episodes more than
+10 % above C1-AW than the reference guard alone: handing the plant back to the loop in the middle of
+the agent's cycle does not give the loop's episode (docs/beyond-the-loop.md). It is an option, tested,
+not a recommendation.
 """
 
 from __future__ import annotations
