@@ -78,7 +78,8 @@ BENCHMARK = ROOT / "results" / "generalization"
 # variant that entered the board (one entry each; docs/beyond-the-loop.md for the variants)
 BENCHMARKS = (BENCHMARK, ROOT / "results" / "generalization-loop-activity",
               ROOT / "results" / "generalization-loop-activity-300k",
-              ROOT / "results" / "generalization-broad-300k")
+              ROOT / "results" / "generalization-broad-300k",
+              ROOT / "results" / "generalization-rate-penalty-300k")
 COMMITTED = ROOT / "results" / "leaderboard" / "leaderboard.json"
 RANK_ON = "iqm_Az"
 INTERVAL_STATS = {"median_Az": "median", "iqm_Az": "iqm", "mean_Az": "mean", "cvar10_Az": "cvar10"}
@@ -88,7 +89,7 @@ SUPERVISED = " (supervised)"  # the suffix of a learned row run under the safety
 # the learned groups that also enter under the reference-envelope guard (agents.reference_guard), alone
 # and inside the supervisor: a deployment option of the residual on the loop, scored for the board's
 # best learned group (docs/beyond-the-loop.md); any run scores so with evaluate(..., guard=True)
-GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k",)
+GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k", "SAC-residual-ref-on-loop-rate-penalty-300k")
 GUARDED = " (guarded)"
 GUARDED_SUPERVISED = " (guarded and supervised)"  # no comma: --only splits at commas
 
