@@ -87,8 +87,8 @@ SCRIPTED_KINDS = ("scripted", "loop")  # deployable rows that need no training
 SCHEMA = 1
 SUPERVISED = " (supervised)"  # the suffix of a learned row run under the safety supervisor
 # the learned groups that also enter under the reference-envelope guard (agents.reference_guard), alone
-# and inside the supervisor: a deployment option of the residual on the loop, scored for the board's
-# best learned group (docs/beyond-the-loop.md); any run scores so with evaluate(..., guard=True)
+# and inside the supervisor: a deployment option of the residual on the loop, scored for the two designs
+# of record in turn (docs/beyond-the-loop.md); any run scores so with evaluate(..., guard=True)
 GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k", "SAC-residual-ref-on-loop-rate-penalty-300k")
 GUARDED = " (guarded)"
 GUARDED_SUPERVISED = " (guarded and supervised)"  # no comma: --only splits at commas
