@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -107,9 +107,6 @@ class ErrorLevel:
     level_m: float
     family: str
     config: MonitorConfig
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"level_m": self.level_m, "family": self.family, "config": asdict(self.config)}
 
 
 def measured_error(env: gym.Env) -> float:

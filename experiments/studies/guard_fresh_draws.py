@@ -91,7 +91,7 @@ def play(run: RunEvaluator, scenarios: list[Any], seeds: list[int], mode: str,
     out = []
     for sc, seed in zip(scenarios, seeds):
         env = run.env(sc)
-        if mode != "loop" and mode != "agent":
+        if mode not in ("loop", "agent"):
             env = GuardedEnv(env, dataclasses.replace(
                 run.envelope, config=dataclasses.replace(run.envelope.config, latch=mode == "latched")))
         if mode in MONITOR_MODES:
