@@ -4,6 +4,7 @@ inside the envelope and the loop outside it, bit for bit."""
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -176,7 +177,8 @@ def test_a_latched_weight_never_rises_again() -> None:
 def test_the_fresh_draws_study_plays_every_mode(tmp_path) -> None:
     """experiments.studies.guard_fresh_draws on one fresh draw (where the guard acts): its guarded
     episode is RunEvaluator(guard=True)'s, the latch changes nothing where the weight never rises, the
-    loop's median against itself is 0, and the file holds what the call returns."""
+    loop's median against itself is 0, the agent at 1 times its action is the agent bit for bit and at
+    0.5 another, and the file holds what the call returns."""
     import json
 
     from experiments.studies import guard_fresh_draws as study
@@ -184,8 +186,10 @@ def test_the_fresh_draws_study_plays_every_mode(tmp_path) -> None:
     group = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
              / "SAC-residual-ref-on-loop-activity-300k")
     out = tmp_path / "g.json"
-    res = study.main(["--runs", str(group), "--draws", "1", "--out", str(out)])
+    res = study.main(["--runs", str(group), "--draws", "1", "--scale", "1,0.5", "--out", str(out)])
     f = res["fresh"]
+    assert f["modes"] == [*study.MODES, "scaled-1", "scaled-0.5"]
+    assert f["scaled-1_Az"] == f["agent_Az"] and f["scaled-0.5_Az"] != f["agent_Az"]
     assert json.loads(out.read_text())["fresh"]["agent_Az"] == f["agent_Az"]
     assert len(f["agent_Az"]) == 5 and f["loop"]["median_vs_loop_seed_mean"] == 0.0
     sc = study.scenario_from_draw(get_family(study.OOD_FAMILY).draw(np.random.default_rng(study.SEED0)))
@@ -216,3 +220,12 @@ def test_a_non_finite_action_reaches_the_supervisor_as_it_came() -> None:
         plain = GuardedEnv(_loop_env(FAST), ENVELOPE)
         plain.reset(seed=2)
         plain.step(np.array([np.nan], dtype=np.float32))
+
+
+@pytest.mark.parametrize("text", ["0", "1.5", "0.5,0.5", "x"])
+def test_the_fresh_draws_study_refuses_a_bad_scale(text: str) -> None:
+    from experiments.studies.guard_fresh_draws import scale_list
+
+    with pytest.raises(argparse.ArgumentTypeError, match=r"--scale .*\(0, 1\]") as e:
+        scale_list(text)
+    assert "\n" not in str(e.value)

@@ -2,7 +2,7 @@
 on off-distribution draws that are not the suite.
 
     python -m experiments.studies.guard_fresh_draws --runs results/B/runs/GROUP [--draws 32]
-        [--family envelope-ood] [--seed0 50000] [--monitor] [--out FILE.json]
+        [--family envelope-ood] [--seed0 50000] [--monitor] [--scale K[,K...]] [--out FILE.json]
 
 - The envelope of the family the runs trained on, as the guard measures it.
 - Where the guard acts on each frozen suite: per condition the mean weight w over the steady window,
@@ -21,6 +21,11 @@ on off-distribution draws that are not the suite.
 With ``--monitor`` the guarded agent also plays each draw under the performance monitor
 (agents.performance_monitor), once per setting of :data:`MONITOR_MODES` (the settings tried), its
 level measured per run on its training family; the output adds each episode's monitor figures.
+
+With ``--scale`` the unguarded agent also plays each draw with its action multiplied by each K in
+(0, 1] before the environment takes it (``scaled-K``): a residual of K times the authority it trained
+with, deployed without training (its observation's previous action is the scaled one, as for the
+guard's weight).
 
 Prints a Markdown summary; ``--out`` writes the figures as JSON. The study of docs/beyond-the-loop.md.
 """
@@ -84,20 +89,33 @@ MONITOR_MODES = {
 RECORDED = ("guard_weight_mean", *MONITOR_STAT_KEYS)
 
 
+SCALED = "scaled-"
+
+
+def scaled_mode(k: float) -> str:
+    """The mode of the agent at ``k`` times its action (``--scale``)."""
+    return f"{SCALED}{k:g}"
+
+
 def play(run: RunEvaluator, scenarios: list[Any], seeds: list[int], mode: str,
          level: ErrorLevel | None = None) -> list[dict[str, Any]]:
-    """One episode per draw: ``mode`` one of :data:`MODES` (loop: a = 0) or of
-    :data:`MONITOR_MODES` (the guarded agent under the monitor of ``level``)."""
+    """One episode per draw: ``mode`` one of :data:`MODES` (loop: a = 0), of :data:`MONITOR_MODES`
+    (the guarded agent under the monitor of ``level``) or :func:`scaled_mode` (the unguarded agent's
+    action times K)."""
+    act = run.act
+    if mode.startswith(SCALED):
+        k = float(mode[len(SCALED):])
+        act = lambda obs: k * np.asarray(run.act(obs), dtype=np.float64)  # noqa: E731
     out = []
     for sc, seed in zip(scenarios, seeds):
         env = run.env(sc)
-        if mode not in ("loop", "agent"):
+        if mode not in ("loop", "agent") and not mode.startswith(SCALED):
             env = GuardedEnv(env, dataclasses.replace(
                 run.envelope, config=dataclasses.replace(run.envelope.config, latch=mode == "latched")))
         if mode in MONITOR_MODES:
             env = MonitoredEnv(env, level)
         try:
-            (m,) = evaluate_policy(env, None if mode == "loop" else run.act, [seed])
+            (m,) = evaluate_policy(env, None if mode == "loop" else act, [seed])
         finally:
             env.close()
         out.append({"Az": float(m["Az"]), "violated": bool(m["violated"]),
@@ -135,14 +153,14 @@ def monitor_levels(run: RunEvaluator) -> dict[str, ErrorLevel]:
 
 
 def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: int = SEED0,
-                monitor: bool = False) -> dict[str, Any]:
+                monitor: bool = False, scales: tuple[float, ...] = ()) -> dict[str, Any]:
     fam = get_family(family)
     seeds = [seed0 + i for i in range(n)]
     scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
     base = [scripted_result(BASE, sc, s) for sc, s in zip(scenarios, seeds)]
     base_az = np.array([b["Az"] for b in base])
     base_viol = np.array([bool(b["violated"]) for b in base])
-    modes = (*MODES, *MONITOR_MODES) if monitor else MODES
+    modes = (*MODES, *(MONITOR_MODES if monitor else ()), *(scaled_mode(k) for k in scales))
     per: dict[str, list[list[dict[str, Any]]]] = {m: [] for m in modes}
     levels: list[float] = []
     for d in run_dirs:
@@ -159,7 +177,8 @@ def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: i
             **({"monitor": {"modes": MONITOR_MODES, "level_m": levels,
                             **{f"{m}_{k}": [[x[k] for x in r] for r in per[m]]
                                for m in MONITOR_MODES for k in MONITOR_STAT_KEYS}},
-                "modes": list(modes)} if monitor else {}),
+                } if monitor else {}),
+            "modes": list(modes),
             **{f"{m}_Az": arr[m].tolist() for m in modes},
             **{m: figures(arr[m], viol[m], arr["loop"], base_az, base_viol) for m in modes}}
 
@@ -190,6 +209,18 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def scale_list(text: str) -> tuple[float, ...]:
+    """``--scale``'s K[,K...], each in (0, 1]; argparse reports the error."""
+    try:
+        ks = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--scale {text!r}: comma-separated numbers in (0, 1]") from None
+    bad = [k for k in ks if not 0.0 < k <= 1.0]
+    if bad or len(set(ks)) != len(ks):
+        raise argparse.ArgumentTypeError(f"--scale {text!r}: each K distinct and in (0, 1], got {ks}")
+    return ks
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(prog="python -m experiments.studies.guard_fresh_draws",
                                  description=__doc__.split("\n")[0])
@@ -202,6 +233,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--monitor", action="store_true",
                     help="also play the guarded agent under each performance-monitor setting "
                          "(MONITOR_MODES)")
+    ap.add_argument("--scale", type=scale_list, default=(),
+                    help="K[,K...] in (0, 1]: also play the unguarded agent at K times its action")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
     run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
@@ -211,7 +244,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     envelope = RunEvaluator(run_dirs[0], guard=True).envelope  # the runs' training family's
     res = {"envelope": envelope.to_dict(), "suites": suite_weights(envelope),
-           "fresh": fresh_draws(run_dirs, a.draws, a.family, a.seed0, a.monitor)}
+           "fresh": fresh_draws(run_dirs, a.draws, a.family, a.seed0, a.monitor, a.scale)}
     res["wall_s"] = time.perf_counter() - t0
     print(markdown(res), end="")
     if a.out is not None:
