@@ -1,0 +1,126 @@
+"""How much chance decides the off-distribution tail: each fresh draw replayed under other noise seeds.
+
+    python -m experiments.studies.tail_sensitivity --runs results/B/runs/GROUP [--draws 32]
+        [--family envelope-ood] [--seed0 50000] [--noise 4] [--guard] [--out FILE.json]
+
+Issue 33's last goal counts the (seed, condition) pairs more than 10 % above C1-AW, each played once,
+with the condition's one noise seed. Whether a pair fails can turn on a perturbation far below the
+noise: an agent's failures off its training plants are limit cycles that an episode falls into or not.
+This study measures it. Each draw of ``--family`` (seeds ``--seed0`` on; by default envelope-ood from
+50,000, the fresh draws of experiments.studies.guard_fresh_draws) is played ``--noise`` times, the
+measurement noise seeded s + NOISE_STRIDE j for j = 0 .. noise - 1 (j = 0 is that study's episode),
+by C1-AW, by the loop (each run's a = 0) and by each run's agent (under the reference-envelope guard
+with ``--guard``). A controller's pair fails on noise seed j when its Az is more than 10 % above
+C1-AW's on the same noise seed.
+
+Per controller: the pairs failing on the first noise seed (what one evaluation counts), on at least
+one and on every one; the expected number of failing pairs (the sum of each pair's share of failing
+noise seeds); and the chance that one evaluation of the draws sees no failing pair, were the pairs
+independent (the product of 1 - share). Prints a Markdown summary; ``--out`` writes the figures and
+every episode's Az as JSON. A study of docs/beyond-the-loop.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.cli_args import int_arg, out_file_arg
+from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
+from hydro_env.atomic import atomic_write_json
+from hydro_env.families import FAMILY_NAMES, get_family
+from hydro_env.family import scenario_from_draw
+
+OOD_FAMILY = "envelope-ood"
+SEED0 = 50_000
+NOISE_STRIDE = 100_003  # noise seed s + stride j: away from every draw seed range used (40k-81k)
+BASE = "C1-AW"
+WORSE_BY = 0.10
+
+
+def tail_figures(ratio: np.ndarray) -> dict[str, Any]:
+    """``ratio``: runs x draws x noise seeds of Az over C1-AW's on the same noise seed."""
+    fail = ratio > 1.0 + WORSE_BY
+    share = fail.mean(axis=2)
+    return {"pairs": int(share.size), "noise_seeds": int(ratio.shape[2]),
+            "failing_first_seed": int(fail[:, :, 0].sum()),
+            "failing_any_seed": int(fail.any(axis=2).sum()),
+            "failing_every_seed": int(fail.all(axis=2).sum()),
+            "expected_failing": float(share.sum()),
+            "chance_none_failing": float(np.prod(1.0 - share)),
+            "worst_ratio": float(ratio.max()),
+            "failing_share": share.tolist()}
+
+
+def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMILY, seed0: int = SEED0,
+                guard: bool = False) -> dict[str, Any]:
+    fam = get_family(family)
+    seeds = [seed0 + i for i in range(n)]
+    scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
+    noise_seeds = [[s + NOISE_STRIDE * j for j in range(noise)] for s in seeds]
+    base = np.array([[scripted_result(BASE, sc, ns)["Az"] for ns in nss]
+                     for sc, nss in zip(scenarios, noise_seeds)])
+    loop, agent = [], []
+    for d in run_dirs:
+        run = RunEvaluator(d, guard=guard)
+        lp, ag = [], []
+        for sc, nss in zip(scenarios, noise_seeds):
+            env = run.env(sc)
+            try:
+                lp.append([m["Az"] for m in evaluate_policy(env, None, nss)])
+            finally:
+                env.close()
+            ag.append([m["Az"] for m in run.evaluate(sc, nss)])
+        loop.append(lp)
+        agent.append(ag)
+    loop_az, agent_az = np.array(loop), np.array(agent)
+    return {"family": family, "draw_seeds": seeds, "noise_stride": NOISE_STRIDE, "guard": guard,
+            "runs": [str(d) for d in run_dirs], "C1-AW_Az": base.tolist(), "loop_Az": loop_az.tolist(),
+            "agent_Az": agent_az.tolist(),
+            "loop": tail_figures(loop_az / base[None]), "agent": tail_figures(agent_az / base[None])}
+
+
+def markdown(res: dict[str, Any]) -> str:
+    lines = [f"{len(res['draw_seeds'])} draws of {res['family']} (seeds {res['draw_seeds'][0]}-"
+             f"{res['draw_seeds'][-1]}), {res['agent']['noise_seeds']} noise seeds each, "
+             f"{len(res['runs'])} runs{' (guarded)' if res['guard'] else ''}:", "",
+             "| row | pairs > 1.1 x C1-AW, first noise seed | on at least one | on every one | expected | "
+             "chance of none | worst ratio |", "|---|---|---|---|---|---|---|"]
+    for row in ("loop", "agent"):
+        f = res[row]
+        lines.append(f"| {row} | {f['failing_first_seed']} of {f['pairs']} | {f['failing_any_seed']} | "
+                     f"{f['failing_every_seed']} | {f['expected_failing']:.2f} | "
+                     f"{f['chance_none_failing']:.3f} | {f['worst_ratio']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(prog="python -m experiments.studies.tail_sensitivity",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=Path, required=True, help="a group's folder of runs (seed0, seed1, ...)")
+    ap.add_argument("--draws", type=int_arg(1, 1000), default=32)
+    ap.add_argument("--family", default=OOD_FAMILY, choices=FAMILY_NAMES)
+    ap.add_argument("--seed0", type=int_arg(0), default=SEED0)
+    ap.add_argument("--noise", type=int_arg(1, 100), default=4, help="noise seeds per draw (default 4)")
+    ap.add_argument("--guard", action="store_true", help="the agent under the reference-envelope guard")
+    ap.add_argument("--out", type=out_file_arg, default=None)
+    a = ap.parse_args(argv)
+    run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
+                      ) if a.runs.is_dir() else []
+    if not run_dirs:
+        ap.error(f"--runs {str(a.runs)!r} holds no run folders")
+    t0 = time.perf_counter()
+    res = sensitivity(run_dirs, a.draws, a.noise, a.family, a.seed0, a.guard)
+    res["wall_s"] = time.perf_counter() - t0
+    print(markdown(res), end="")
+    if a.out is not None:
+        atomic_write_json(a.out, res)
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""experiments.studies.tail_sensitivity: its counts on ratios built by hand, and one draw replayed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from experiments.studies.tail_sensitivity import tail_figures
+
+
+def test_the_counts_of_failing_pairs_over_noise_seeds() -> None:
+    # 2 runs x 2 draws x 4 noise seeds: one pair fails on every seed, one on the first only, one on one
+    # later seed, one never (1.1 itself is not a failure: more than 10 % above)
+    r = np.ones((2, 2, 4))
+    r[0, 0] = 2.0
+    r[0, 1, 0] = 1.2
+    r[1, 0, 3] = 5.0
+    r[1, 1] = 1.1
+    f = tail_figures(r)
+    assert (f["pairs"], f["noise_seeds"]) == (4, 4)
+    assert (f["failing_first_seed"], f["failing_any_seed"], f["failing_every_seed"]) == (2, 3, 1)
+    assert f["expected_failing"] == pytest.approx(1.0 + 0.25 + 0.25)
+    assert f["chance_none_failing"] == 0.0  # a pair that always fails
+    r[0, 0] = 1.0
+    assert tail_figures(r)["chance_none_failing"] == pytest.approx(0.75 * 0.75)
+    assert tail_figures(r)["worst_ratio"] == 5.0
+
+
+@pytest.mark.costly(6)
+def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
+    """The first noise seed's agent episode is RunEvaluator's on the draw's own seed; the second is
+    another episode; the file holds what the call returns."""
+    import json
+
+    from agents.evaluation import RunEvaluator
+    from experiments.studies import tail_sensitivity as study
+    from hydro_env.families import get_family
+
+    group = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
+             / "SAC-residual-ref-on-loop-activity-300k")
+    out = tmp_path / "t.json"
+    res = study.main(["--runs", str(group), "--draws", "1", "--noise", "2", "--out", str(out)])
+    assert json.loads(out.read_text())["agent_Az"] == res["agent_Az"]
+    az = np.array(res["agent_Az"])
+    assert az.shape == (5, 1, 2) and np.all(az[:, 0, 0] != az[:, 0, 1])
+    sc = study.scenario_from_draw(get_family(study.OOD_FAMILY).draw(np.random.default_rng(study.SEED0)))
+    (m,) = RunEvaluator(group / "seed0").evaluate(sc, [study.SEED0])
+    assert az[0, 0, 0] == m["Az"]
+    assert res["agent"]["pairs"] == 5 and res["loop"]["noise_seeds"] == 2
