@@ -13,11 +13,13 @@ by C1-AW, by the loop (each run's a = 0) and by each run's agent (under the refe
 with ``--guard``). A controller's pair fails on noise seed j when its Az is more than 10 % above
 C1-AW's on the same noise seed.
 
-Per controller: the pairs failing on the first noise seed (what one evaluation counts), on at least
-one and on every one; the expected number of failing pairs (the sum of each pair's share of failing
-noise seeds); and the chance that one evaluation of the draws sees no failing pair, were the pairs
-independent (the product of 1 - share). Prints a Markdown summary; ``--out`` writes the figures and
-every episode's Az as JSON. A study of docs/beyond-the-loop.md.
+C1-AW's spread (its largest Az over its smallest on a draw's noise seeds) says how much the
+yardstick itself moves. Per controller: the pairs failing on the first noise seed (what one
+evaluation counts), on at least one and on every one; the expected number of failing pairs (the sum
+of each pair's share of failing noise seeds); and the chance that one evaluation of the draws sees
+no failing pair, were the pairs independent (the product of 1 - share). Prints a Markdown summary,
+with each draw where some pair fails; ``--out`` writes the figures and every episode's Az as JSON.
+A study of docs/beyond-the-loop.md.
 """
 
 from __future__ import annotations
@@ -95,6 +97,17 @@ def markdown(res: dict[str, Any]) -> str:
         lines.append(f"| {row} | {f['failing_first_seed']} of {f['pairs']} | {f['failing_any_seed']} | "
                      f"{f['failing_every_seed']} | {f['expected_failing']:.2f} | "
                      f"{f['chance_none_failing']:.3f} | {f['worst_ratio']:.2f} |")
+    base = np.array(res["C1-AW_Az"])  # draws x noise seeds
+    spread = base.max(axis=1) / base.min(axis=1)
+    lines += ["", f"C1-AW's own Az over the noise seeds of one draw: largest over smallest up to "
+              f"{spread.max():.2f} (median over draws {np.median(spread):.2f})."]
+    loop = np.array(res["loop"]["failing_share"])[0]  # the loop is each run's a = 0: one per draw
+    agent = np.array(res["agent"]["failing_share"])
+    lines += ["", "Draws where a pair fails on some noise seed (share of noise seeds failing: the loop; "
+              "each run's agent):", "", "| draw seed | loop | agent, by run |", "|---|---|---|"]
+    for i, seed in enumerate(res["draw_seeds"]):
+        if loop[i] > 0.0 or agent[:, i].max() > 0.0:
+            lines.append(f"| {seed} | {loop[i]:.2f} | {', '.join(f'{x:.2f}' for x in agent[:, i])} |")
     return "\n".join(lines) + "\n"
 
 
