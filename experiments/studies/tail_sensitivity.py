@@ -1,7 +1,7 @@
 """How much chance decides the off-distribution tail: each fresh draw replayed under other noise seeds.
 
     python -m experiments.studies.tail_sensitivity --runs results/B/runs/GROUP [--draws 32]
-        [--family envelope-ood] [--seed0 50000] [--noise 4] [--guard] [--out FILE.json]
+        [--family envelope-ood] [--seed0 50000] [--noise 4] [--guard] [--scale K] [--out FILE.json]
 
 Issue 33's last goal counts the (seed, condition) pairs more than 10 % above C1-AW, each played once,
 with the condition's one noise seed. Whether a pair fails can turn on a perturbation far below the
@@ -10,7 +10,8 @@ This study measures it. Each draw of ``--family`` (seeds ``--seed0`` on; by defa
 50,000, the fresh draws of experiments.studies.guard_fresh_draws) is played ``--noise`` times, the
 measurement noise seeded s + NOISE_STRIDE j for j = 0 .. noise - 1 (j = 0 is that study's episode),
 by C1-AW, by the loop (each run's a = 0) and by each run's agent (under the reference-envelope guard
-with ``--guard``). A controller's pair fails on noise seed j when its Az is more than 10 % above
+with ``--guard``; its action times K with ``--scale``, as guard_fresh_draws' ``scaled-K``). A
+controller's pair fails on noise seed j when its Az is more than 10 % above
 C1-AW's on the same noise seed.
 
 C1-AW's spread (its largest Az over its smallest on a draw's noise seeds) says how much the
@@ -33,6 +34,7 @@ import numpy as np
 
 from agents.cli_args import int_arg, out_file_arg
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
+from agents.reference_guard import GuardedEnv
 from hydro_env.atomic import atomic_write_json
 from hydro_env.families import FAMILY_NAMES, get_family
 from hydro_env.family import scenario_from_draw
@@ -58,8 +60,22 @@ def tail_figures(ratio: np.ndarray) -> dict[str, Any]:
             "failing_share": share.tolist()}
 
 
+def agent_episodes(run: RunEvaluator, sc: Any, noise_seeds: list[int], scale: float) -> list[float]:
+    """The run's agent on ``sc``, one episode per noise seed: its Az, the action times ``scale``."""
+    if scale == 1.0:
+        return [m["Az"] for m in run.evaluate(sc, noise_seeds)]
+    env = run.env(sc)
+    if run.envelope is not None:
+        env = GuardedEnv(env, run.envelope)
+    try:
+        return [m["Az"] for m in evaluate_policy(
+            env, lambda obs: scale * np.asarray(run.act(obs), dtype=np.float64), noise_seeds)]
+    finally:
+        env.close()
+
+
 def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMILY, seed0: int = SEED0,
-                guard: bool = False) -> dict[str, Any]:
+                guard: bool = False, scale: float = 1.0) -> dict[str, Any]:
     fam = get_family(family)
     seeds = [seed0 + i for i in range(n)]
     scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
@@ -76,20 +92,21 @@ def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMI
                 lp.append([m["Az"] for m in evaluate_policy(env, None, nss)])
             finally:
                 env.close()
-            ag.append([m["Az"] for m in run.evaluate(sc, nss)])
+            ag.append(agent_episodes(run, sc, nss, scale))
         loop.append(lp)
         agent.append(ag)
     loop_az, agent_az = np.array(loop), np.array(agent)
     return {"family": family, "draw_seeds": seeds, "noise_stride": NOISE_STRIDE, "guard": guard,
-            "runs": [str(d) for d in run_dirs], "C1-AW_Az": base.tolist(), "loop_Az": loop_az.tolist(),
-            "agent_Az": agent_az.tolist(),
+            "scale": scale, "runs": [str(d) for d in run_dirs], "C1-AW_Az": base.tolist(),
+            "loop_Az": loop_az.tolist(), "agent_Az": agent_az.tolist(),
             "loop": tail_figures(loop_az / base[None]), "agent": tail_figures(agent_az / base[None])}
 
 
 def markdown(res: dict[str, Any]) -> str:
     lines = [f"{len(res['draw_seeds'])} draws of {res['family']} (seeds {res['draw_seeds'][0]}-"
              f"{res['draw_seeds'][-1]}), {res['agent']['noise_seeds']} noise seeds each, "
-             f"{len(res['runs'])} runs{' (guarded)' if res['guard'] else ''}:", "",
+             f"{len(res['runs'])} runs{' (guarded)' if res['guard'] else ''}, the agent's action times "
+             f"{res.get('scale', 1.0):g}:", "",
              "| row | pairs > 1.1 x C1-AW, first noise seed | on at least one | on every one | expected | "
              "chance of none | worst ratio |", "|---|---|---|---|---|---|---|"]
     for row in ("loop", "agent"):
@@ -111,6 +128,17 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def unit_scale(text: str) -> float:
+    """``--scale``'s K in (0, 1]; argparse reports the error."""
+    try:
+        k = float(text)
+    except ValueError:
+        k = float("nan")
+    if not 0.0 < k <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the allowed range (0, 1]")
+    return k
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(prog="python -m experiments.studies.tail_sensitivity",
                                  description=__doc__.split("\n")[0])
@@ -120,6 +148,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--seed0", type=int_arg(0), default=SEED0)
     ap.add_argument("--noise", type=int_arg(1, 100), default=4, help="noise seeds per draw (default 4)")
     ap.add_argument("--guard", action="store_true", help="the agent under the reference-envelope guard")
+    ap.add_argument("--scale", type=unit_scale, default=1.0, help="K in (0, 1]: the agent's action times K")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
     run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
@@ -127,7 +156,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if not run_dirs:
         ap.error(f"--runs {str(a.runs)!r} holds no run folders")
     t0 = time.perf_counter()
-    res = sensitivity(run_dirs, a.draws, a.noise, a.family, a.seed0, a.guard)
+    res = sensitivity(run_dirs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale)
     res["wall_s"] = time.perf_counter() - t0
     print(markdown(res), end="")
     if a.out is not None:
