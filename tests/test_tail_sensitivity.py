@@ -41,7 +41,8 @@ def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
     group = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
              / "SAC-residual-ref-on-loop-activity-300k")
     out = tmp_path / "t.json"
-    res = study.main(["--runs", str(group), "--draws", "1", "--noise", "2", "--out", str(out)])
+    res = study.main(["--runs", str(group), "--draws", "1", "--noise", "2", "--scripted", "C1-AW",
+                      "--out", str(out)])
     assert json.loads(out.read_text())["agent_Az"] == res["agent_Az"]
     az = np.array(res["agent_Az"])
     assert az.shape == (5, 1, 2) and np.all(az[:, 0, 0] != az[:, 0, 1])
@@ -49,6 +50,9 @@ def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
     (m,) = RunEvaluator(group / "seed0").evaluate(sc, [study.SEED0])
     assert az[0, 0, 0] == m["Az"]
     assert res["agent"]["pairs"] == 5 and res["loop"]["noise_seeds"] == 2
+    # a scripted row: C1-AW against itself is one row of draws that never fails, on the same episodes
+    own = res["scripted"]["C1-AW"]
+    assert own["Az"] == res["C1-AW_Az"] and own["pairs"] == 1 and own["expected_failing"] == 0.0
 
 
 def test_the_scaled_agent_is_the_agent_at_k_times_its_action(tmp_path) -> None:

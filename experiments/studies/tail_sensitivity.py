@@ -10,9 +10,9 @@ This study measures it. Each draw of ``--family`` (seeds ``--seed0`` on; by defa
 50,000, the fresh draws of experiments.studies.guard_fresh_draws) is played ``--noise`` times, the
 measurement noise seeded s + NOISE_STRIDE j for j = 0 .. noise - 1 (j = 0 is that study's episode),
 by C1-AW, by the loop (each run's a = 0) and by each run's agent (under the reference-envelope guard
-with ``--guard``; its action times K with ``--scale``, as guard_fresh_draws' ``scaled-K``). A
-controller's pair fails on noise seed j when its Az is more than 10 % above
-C1-AW's on the same noise seed.
+with ``--guard``; its action times K with ``--scale``, as guard_fresh_draws' ``scaled-K``), and by
+each ``--scripted`` controller (e.g. MPC: one row of draws, not of pairs). A controller's pair
+fails on noise seed j when its Az is more than 10 % above C1-AW's on the same noise seed.
 
 C1-AW's spread (its largest Az over its smallest on a draw's noise seeds) says how much the
 yardstick itself moves. Per controller: the pairs failing on the first noise seed (what one
@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from agents.cli_args import int_arg, out_file_arg
+from agents.controller import CONTROLLERS
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
 from agents.reference_guard import GuardedEnv
 from hydro_env.atomic import atomic_write_json
@@ -75,7 +76,7 @@ def agent_episodes(run: RunEvaluator, sc: Any, noise_seeds: list[int], scale: fl
 
 
 def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMILY, seed0: int = SEED0,
-                guard: bool = False, scale: float = 1.0) -> dict[str, Any]:
+                guard: bool = False, scale: float = 1.0, scripted: tuple[str, ...] = ()) -> dict[str, Any]:
     fam = get_family(family)
     seeds = [seed0 + i for i in range(n)]
     scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
@@ -96,8 +97,13 @@ def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMI
         loop.append(lp)
         agent.append(ag)
     loop_az, agent_az = np.array(loop), np.array(agent)
+    others = {}
+    for name in scripted:  # one controller: 1 x draws x noise seeds
+        az = np.array([[[scripted_result(name, sc, ns)["Az"] for ns in nss]
+                        for sc, nss in zip(scenarios, noise_seeds)]])
+        others[name] = {"Az": az[0].tolist(), **tail_figures(az / base[None])}
     return {"family": family, "draw_seeds": seeds, "noise_stride": NOISE_STRIDE, "guard": guard,
-            "scale": scale, "runs": [str(d) for d in run_dirs], "C1-AW_Az": base.tolist(),
+            "scale": scale, "scripted": others, "runs": [str(d) for d in run_dirs], "C1-AW_Az": base.tolist(),
             "loop_Az": loop_az.tolist(), "agent_Az": agent_az.tolist(),
             "loop": tail_figures(loop_az / base[None]), "agent": tail_figures(agent_az / base[None])}
 
@@ -109,8 +115,7 @@ def markdown(res: dict[str, Any]) -> str:
              f"{res.get('scale', 1.0):g}:", "",
              "| row | pairs > 1.1 x C1-AW, first noise seed | on at least one | on every one | expected | "
              "chance of none | worst ratio |", "|---|---|---|---|---|---|---|"]
-    for row in ("loop", "agent"):
-        f = res[row]
+    for row, f in (("loop", res["loop"]), ("agent", res["agent"]), *res.get("scripted", {}).items()):
         lines.append(f"| {row} | {f['failing_first_seed']} of {f['pairs']} | {f['failing_any_seed']} | "
                      f"{f['failing_every_seed']} | {f['expected_failing']:.2f} | "
                      f"{f['chance_none_failing']:.3f} | {f['worst_ratio']:.2f} |")
@@ -149,6 +154,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--noise", type=int_arg(1, 100), default=4, help="noise seeds per draw (default 4)")
     ap.add_argument("--guard", action="store_true", help="the agent under the reference-envelope guard")
     ap.add_argument("--scale", type=unit_scale, default=1.0, help="K in (0, 1]: the agent's action times K")
+    ap.add_argument("--scripted", action="append", default=[], choices=CONTROLLERS, metavar="NAME",
+                    help="also a scripted controller, e.g. MPC (repeatable): one row of draws")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
     run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
@@ -156,7 +163,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if not run_dirs:
         ap.error(f"--runs {str(a.runs)!r} holds no run folders")
     t0 = time.perf_counter()
-    res = sensitivity(run_dirs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale)
+    res = sensitivity(run_dirs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale, tuple(a.scripted))
     res["wall_s"] = time.perf_counter() - t0
     print(markdown(res), end="")
     if a.out is not None:
