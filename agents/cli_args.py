@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -205,3 +206,25 @@ def require_modules(needs: dict[str, str]) -> None:
         if not module_installed(module):
             raise ValueError(f"{needed_by} needs {label}, which is not installed: "
                              f"pip install -e \".[{extra}]\"")
+
+
+def fraction_arg(text: str) -> float:
+    """argparse ``type=`` for a number in (0, 1], e.g. a share of a residual's authority."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the allowed range (0, 1]")
+    return value
+
+
+def runs_arg(path: str) -> list[Path]:
+    """argparse ``type=`` for a group's folder of runs: its run folders (those with a ``config.json``)
+    in name order, that is seed order (seed0, seed1, ...); a folder without any is refused."""
+    folder = Path(path)
+    runs = sorted(p for p in folder.iterdir() if p.is_dir() and (p / "config.json").is_file()
+                  ) if folder.is_dir() else []
+    if not runs:
+        raise argparse.ArgumentTypeError(f"{path!r} holds no run folders (seed0, ... with a config.json)")
+    return runs

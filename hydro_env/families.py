@@ -21,7 +21,18 @@ from __future__ import annotations
 
 import math
 
-from hydro_env.family import Choice, FamilyMixture, LogUniform, ReferenceFamily, ScenarioFamily, Uniform
+import numpy as np
+
+from hydro_env.family import (
+    Choice,
+    FamilyMixture,
+    LogUniform,
+    ReferenceFamily,
+    ScenarioFamily,
+    Uniform,
+    scenario_from_draw,
+)
+from hydro_env.scenario import Scenario
 from hydro_env.validation import check_choice
 
 PI = math.pi
@@ -130,3 +141,9 @@ def get_family(name: str) -> ScenarioFamily | FamilyMixture:
     """The family or mixture called ``name``; unknown names raise, listing the accepted ones."""
     check_choice("family", name, FAMILY_NAMES)
     return FAMILIES[name] if name in FAMILIES else MIXTURES[name]
+
+
+def draw_scenario(family: str, seed: int) -> Scenario:
+    """The scenario that ``family``'s draw seeded ``seed`` gives (the same seed, the same scenario):
+    how the held-out draws of agents.selection and the studies' fresh draws are made."""
+    return scenario_from_draw(get_family(family).draw(np.random.default_rng(seed)))

@@ -10,7 +10,16 @@ import pytest
 import experiments.checks.long_run as long_run
 import experiments.reproduce_paper as reproduce_paper
 import experiments.studies.probe_residual as probe_residual
-from agents.cli_args import OutPathError, check_out_dir, check_out_file, int_arg, out_dir_arg, seed_arg
+from agents.cli_args import (
+    OutPathError,
+    check_out_dir,
+    check_out_file,
+    fraction_arg,
+    int_arg,
+    out_dir_arg,
+    runs_arg,
+    seed_arg,
+)
 
 UNWRITABLE = "/proc/hydroservo-out"  # /proc takes no new entries, even for root
 
@@ -154,3 +163,21 @@ def test_train_refuses_an_unknown_algo(capsys):
     with pytest.raises(SystemExit):
         train.main(["--agent", "sac", "--out", "x", "--algo", "tf"])
     assert "invalid choice: 'tf'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text", ["0", "-0.5", "1.0001", "nan", "inf", "half"])
+def test_fraction_arg_refuses_what_is_outside_0_1(text):
+    with pytest.raises(argparse.ArgumentTypeError, match=rf"'{text}' is outside the allowed range \(0, 1\]"):
+        fraction_arg(text)
+    assert fraction_arg("1") == 1.0 and fraction_arg("0.25") == 0.25
+
+
+def test_runs_arg_lists_run_folders_in_seed_order_and_refuses_none(tmp_path):
+    for name in ("seed1", "seed0", "notes"):
+        (tmp_path / name).mkdir()
+    for name in ("seed1", "seed0"):
+        (tmp_path / name / "config.json").write_text("{}")
+    assert runs_arg(str(tmp_path)) == [tmp_path / "seed0", tmp_path / "seed1"]
+    for bad in (tmp_path / "notes", tmp_path / "missing"):
+        with pytest.raises(argparse.ArgumentTypeError, match="holds no run folders"):
+            runs_arg(str(bad))

@@ -564,7 +564,9 @@ def test_a_held_claim_records_its_grown_identity_and_a_released_one_cannot(tmp_p
                                           ("compare_conditions", ["--learned", "x", "--group", "g"]),
                                           ("training_return", ["--runs", "x"]),
                                           ("limit_cycle", ["--run", "x", "--draw", "1"]),
-                                          ("tail_sensitivity", ["--runs", "x"])])
+                                          ("tail_sensitivity", ["--runs", str(
+                                              ROOT / "results" / "generalization-loop-activity-300k" / "runs"
+                                              / "SAC-residual-ref-on-loop-activity-300k")])])
 def test_the_studies_check_their_out_file_before_any_work(tmp_path, capsys, module, argv):
     """A folder or a path under a file as --out: refused at parse time (the work never starts)."""
     import importlib

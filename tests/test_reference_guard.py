@@ -192,7 +192,7 @@ def test_the_fresh_draws_study_plays_every_mode(tmp_path) -> None:
     assert f["scaled-1_Az"] == f["agent_Az"] and f["scaled-0.5_Az"] != f["agent_Az"]
     assert json.loads(out.read_text())["fresh"]["agent_Az"] == f["agent_Az"]
     assert len(f["agent_Az"]) == 5 and f["loop"]["median_vs_loop_seed_mean"] == 0.0
-    sc = study.scenario_from_draw(get_family(study.OOD_FAMILY).draw(np.random.default_rng(study.SEED0)))
+    sc = study.draw_scenario(study.OOD_FAMILY, study.SEED0)
     envelope = training_envelope("envelope-random")
     w = guard_weights(reference_rates(sc.reference, sc.duration, GuardConfig()), envelope)
     assert 0.0 < f["guard_steady_weight"][0] < 1.0 or w.min() < 1.0  # the guard acts on this draw
@@ -226,6 +226,6 @@ def test_a_non_finite_action_reaches_the_supervisor_as_it_came() -> None:
 def test_the_fresh_draws_study_refuses_a_bad_scale(text: str) -> None:
     from experiments.studies.guard_fresh_draws import scale_list
 
-    with pytest.raises(argparse.ArgumentTypeError, match=r"--scale .*\(0, 1\]") as e:
+    with pytest.raises(argparse.ArgumentTypeError, match=r"outside the allowed range \(0, 1\]|K once") as e:
         scale_list(text)
     assert "\n" not in str(e.value)

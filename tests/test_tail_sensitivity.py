@@ -36,7 +36,6 @@ def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
 
     from agents.evaluation import RunEvaluator
     from experiments.studies import tail_sensitivity as study
-    from hydro_env.families import get_family
 
     group = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
              / "SAC-residual-ref-on-loop-activity-300k")
@@ -46,7 +45,7 @@ def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
     assert json.loads(out.read_text())["agent_Az"] == res["agent_Az"]
     az = np.array(res["agent_Az"])
     assert az.shape == (5, 1, 2) and np.all(az[:, 0, 0] != az[:, 0, 1])
-    sc = study.scenario_from_draw(get_family(study.OOD_FAMILY).draw(np.random.default_rng(study.SEED0)))
+    sc = study.draw_scenario(study.OOD_FAMILY, study.SEED0)
     (m,) = RunEvaluator(group / "seed0").evaluate(sc, [study.SEED0])
     assert az[0, 0, 0] == m["Az"]
     assert res["agent"]["pairs"] == 5 and res["loop"]["noise_seeds"] == 2
@@ -58,15 +57,12 @@ def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
 def test_the_scaled_agent_is_the_agent_at_k_times_its_action(tmp_path) -> None:
     from agents.evaluation import RunEvaluator, evaluate_policy
     from experiments.studies import tail_sensitivity as study
-    from hydro_env.families import get_family
 
     run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
                / "SAC-residual-ref-on-loop-activity-300k" / "seed0")
-    sc = study.scenario_from_draw(get_family(study.OOD_FAMILY).draw(np.random.default_rng(study.SEED0)))
+    sc = study.draw_scenario(study.OOD_FAMILY, study.SEED0)
     run = RunEvaluator(run_dir)
     (m,) = evaluate_policy(run.env(sc), lambda obs: 0.5 * np.asarray(run.act(obs), dtype=np.float64),
                            [study.SEED0])
     assert study.agent_episodes(run, sc, [study.SEED0], 0.5) == [m["Az"]]
     assert study.agent_episodes(run, sc, [study.SEED0], 1.0) != [m["Az"]]
-    with pytest.raises(Exception, match=r"outside the allowed range \(0, 1\]"):
-        study.unit_scale("1.5")

@@ -40,14 +40,13 @@ from typing import Any
 
 import numpy as np
 
-from agents.cli_args import int_arg, out_file_arg
+from agents.cli_args import fraction_arg, int_arg, out_file_arg, runs_arg
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
 from agents.performance_monitor import MONITOR_STAT_KEYS, ErrorLevel, MonitorConfig, MonitoredEnv, error_level
 from agents.reference_guard import GuardedEnv, guard_weights, reference_rates
 from agents.selection import geometric_mean
 from hydro_env.atomic import atomic_write_json
-from hydro_env.families import FAMILY_NAMES, get_family
-from hydro_env.family import scenario_from_draw
+from hydro_env.families import FAMILY_NAMES, draw_scenario
 from hydro_env.suites import load, load_data
 
 OOD_FAMILY = "envelope-ood"
@@ -154,9 +153,8 @@ def monitor_levels(run: RunEvaluator) -> dict[str, ErrorLevel]:
 
 def fresh_draws(run_dirs: list[Path], n: int, family: str = OOD_FAMILY, seed0: int = SEED0,
                 monitor: bool = False, scales: tuple[float, ...] = ()) -> dict[str, Any]:
-    fam = get_family(family)
     seeds = [seed0 + i for i in range(n)]
-    scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
+    scenarios = [draw_scenario(family, s) for s in seeds]
     base = [scripted_result(BASE, sc, s) for sc, s in zip(scenarios, seeds)]
     base_az = np.array([b["Az"] for b in base])
     base_viol = np.array([bool(b["violated"]) for b in base])
@@ -210,21 +208,17 @@ def markdown(res: dict[str, Any]) -> str:
 
 
 def scale_list(text: str) -> tuple[float, ...]:
-    """``--scale``'s K[,K...], each in (0, 1]; argparse reports the error."""
-    try:
-        ks = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--scale {text!r}: comma-separated numbers in (0, 1]") from None
-    bad = [k for k in ks if not 0.0 < k <= 1.0]
-    if bad or len(set(ks)) != len(ks):
-        raise argparse.ArgumentTypeError(f"--scale {text!r}: each K distinct and in (0, 1], got {ks}")
+    """``--scale``'s K[,K...], distinct, each in (0, 1]; argparse reports the error."""
+    ks = tuple(fraction_arg(x) for x in text.split(","))
+    if len(set(ks)) != len(ks):
+        raise argparse.ArgumentTypeError(f"{text!r}: each K once")
     return ks
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(prog="python -m experiments.studies.guard_fresh_draws",
                                  description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=Path, required=True, help="a group's folder of runs (seed0, seed1, ...)")
+    ap.add_argument("--runs", type=runs_arg, required=True, help="a group's folder of runs (seed0, ...)")
     ap.add_argument("--draws", type=int_arg(1, 1000), default=32)
     ap.add_argument("--family", default=OOD_FAMILY, choices=FAMILY_NAMES,
                     help=f"the family the draws come from (default {OOD_FAMILY})")
@@ -237,14 +231,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     help="K[,K...] in (0, 1]: also play the unguarded agent at K times its action")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
-    run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
-                      ) if a.runs.is_dir() else []
-    if not run_dirs:
-        ap.error(f"--runs {str(a.runs)!r} holds no run folders")
     t0 = time.perf_counter()
-    envelope = RunEvaluator(run_dirs[0], guard=True).envelope  # the runs' training family's
+    envelope = RunEvaluator(a.runs[0], guard=True).envelope  # the runs' training family's
     res = {"envelope": envelope.to_dict(), "suites": suite_weights(envelope),
-           "fresh": fresh_draws(run_dirs, a.draws, a.family, a.seed0, a.monitor, a.scale)}
+           "fresh": fresh_draws(a.runs, a.draws, a.family, a.seed0, a.monitor, a.scale)}
     res["wall_s"] = time.perf_counter() - t0
     print(markdown(res), end="")
     if a.out is not None:

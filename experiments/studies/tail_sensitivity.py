@@ -32,13 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from agents.cli_args import int_arg, out_file_arg
+from agents.cli_args import fraction_arg, int_arg, out_file_arg, runs_arg
 from agents.controller import CONTROLLERS
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
 from agents.reference_guard import GuardedEnv
 from hydro_env.atomic import atomic_write_json
-from hydro_env.families import FAMILY_NAMES, get_family
-from hydro_env.family import scenario_from_draw
+from hydro_env.families import FAMILY_NAMES, draw_scenario
 
 OOD_FAMILY = "envelope-ood"
 SEED0 = 50_000
@@ -77,9 +76,8 @@ def agent_episodes(run: RunEvaluator, sc: Any, noise_seeds: list[int], scale: fl
 
 def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMILY, seed0: int = SEED0,
                 guard: bool = False, scale: float = 1.0, scripted: tuple[str, ...] = ()) -> dict[str, Any]:
-    fam = get_family(family)
     seeds = [seed0 + i for i in range(n)]
-    scenarios = [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in seeds]
+    scenarios = [draw_scenario(family, s) for s in seeds]
     noise_seeds = [[s + NOISE_STRIDE * j for j in range(noise)] for s in seeds]
     base = np.array([[scripted_result(BASE, sc, ns)["Az"] for ns in nss]
                      for sc, nss in zip(scenarios, noise_seeds)])
@@ -103,8 +101,8 @@ def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMI
                         for sc, nss in zip(scenarios, noise_seeds)]])
         others[name] = {"Az": az[0].tolist(), **tail_figures(az / base[None])}
     return {"family": family, "draw_seeds": seeds, "noise_stride": NOISE_STRIDE, "guard": guard,
-            "scale": scale, "scripted": others, "runs": [str(d) for d in run_dirs], "C1-AW_Az": base.tolist(),
-            "loop_Az": loop_az.tolist(), "agent_Az": agent_az.tolist(),
+            "scale": scale, "scripted": others, "runs": [str(d) for d in run_dirs],
+            "C1-AW_Az": base.tolist(), "loop_Az": loop_az.tolist(), "agent_Az": agent_az.tolist(),
             "loop": tail_figures(loop_az / base[None]), "agent": tail_figures(agent_az / base[None])}
 
 
@@ -133,37 +131,22 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def unit_scale(text: str) -> float:
-    """``--scale``'s K in (0, 1]; argparse reports the error."""
-    try:
-        k = float(text)
-    except ValueError:
-        k = float("nan")
-    if not 0.0 < k <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the allowed range (0, 1]")
-    return k
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(prog="python -m experiments.studies.tail_sensitivity",
                                  description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", type=Path, required=True, help="a group's folder of runs (seed0, seed1, ...)")
+    ap.add_argument("--runs", type=runs_arg, required=True, help="a group's folder of runs (seed0, ...)")
     ap.add_argument("--draws", type=int_arg(1, 1000), default=32)
     ap.add_argument("--family", default=OOD_FAMILY, choices=FAMILY_NAMES)
     ap.add_argument("--seed0", type=int_arg(0), default=SEED0)
     ap.add_argument("--noise", type=int_arg(1, 100), default=4, help="noise seeds per draw (default 4)")
     ap.add_argument("--guard", action="store_true", help="the agent under the reference-envelope guard")
-    ap.add_argument("--scale", type=unit_scale, default=1.0, help="K in (0, 1]: the agent's action times K")
+    ap.add_argument("--scale", type=fraction_arg, default=1.0, help="K in (0, 1]: the agent's action times K")
     ap.add_argument("--scripted", action="append", default=[], choices=CONTROLLERS, metavar="NAME",
                     help="also a scripted controller, e.g. MPC (repeatable): one row of draws")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
-    run_dirs = sorted(p for p in a.runs.iterdir() if p.is_dir() and (p / "config.json").is_file()
-                      ) if a.runs.is_dir() else []
-    if not run_dirs:
-        ap.error(f"--runs {str(a.runs)!r} holds no run folders")
     t0 = time.perf_counter()
-    res = sensitivity(run_dirs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale, tuple(a.scripted))
+    res = sensitivity(a.runs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale, tuple(a.scripted))
     res["wall_s"] = time.perf_counter() - t0
     print(markdown(res), end="")
     if a.out is not None:
