@@ -133,14 +133,12 @@ def error_level(make_env: Callable[[Any], gym.Env], act: Callable[[np.ndarray], 
     """A run's level: ``make_env(scenario)`` its residual env on a scenario, ``act`` its agent; the
     largest :func:`window_peak` of |e_meas| over ``config.draws`` draws of ``family``, each episode
     seeded by its draw's seed."""
-    from hydro_env.families import get_family
-    from hydro_env.family import scenario_from_draw
+    from hydro_env.families import draw_scenario
 
-    fam = get_family(family)
     peak = 0.0
     for i in range(config.draws):
         seed = config.seed0 + i
-        env = make_env(scenario_from_draw(fam.draw(np.random.default_rng(seed))))
+        env = make_env(draw_scenario(family, seed))
         try:
             obs, _ = env.reset(seed=seed)
             errs, ts = [], []

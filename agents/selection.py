@@ -83,11 +83,9 @@ class CheckpointSelection:
 
 def validation_scenarios(family: str, selection: CheckpointSelection) -> list[Any]:
     """The draws of ``family`` the candidates are judged on, one per seed of ``selection``."""
-    from hydro_env.families import get_family
-    from hydro_env.family import scenario_from_draw
+    from hydro_env.families import draw_scenario
 
-    fam = get_family(family)
-    return [scenario_from_draw(fam.draw(np.random.default_rng(s))) for s in selection.seeds]
+    return [draw_scenario(family, s) for s in selection.seeds]
 
 
 def candidates(run_dir: str | os.PathLike, selection: CheckpointSelection, timesteps: int

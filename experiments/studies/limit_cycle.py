@@ -23,8 +23,7 @@ import numpy as np
 from agents.cli_args import int_arg, out_file_arg
 from agents.evaluation import RunEvaluator
 from hydro_env.atomic import atomic_write_json
-from hydro_env.families import FAMILY_NAMES, get_family
-from hydro_env.family import scenario_from_draw
+from hydro_env.families import FAMILY_NAMES, draw_scenario
 
 AT_BOUND = 0.95  # |a| at or above this counts as at the action's bound
 
@@ -89,7 +88,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if not 0.0 <= a.t0 < a.t1:
         ap.error(f"--from {a.t0!r} and --to {a.t1!r}: need 0 <= from < to [s]")
     run = RunEvaluator(a.run)
-    sc = scenario_from_draw(get_family(a.family).draw(np.random.default_rng(a.draw)))
+    sc = draw_scenario(a.family, a.draw)
     agent, loop = episode(run, sc, a.draw, True), episode(run, sc, a.draw, False)
     res = {"run": str(a.run), "family": a.family, "draw": a.draw, "window_s": a.window,
            "agent_Az_m": steady_az(agent, sc), "loop_Az_m": steady_az(loop, sc),

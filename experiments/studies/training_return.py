@@ -28,8 +28,7 @@ from agents.cli_args import out_file_arg
 from agents.evaluation import RunEvaluator, evaluate_residual
 from agents.integral_action import IntegralLoop
 from hydro_env.atomic import atomic_write_json
-from hydro_env.families import get_family
-from hydro_env.family import scenario_from_draw
+from hydro_env.families import draw_scenario
 
 DRAW_SEED0 = 30_000
 
@@ -43,7 +42,7 @@ def run_returns(run_dir: Path, draws: int, gain: float) -> dict[str, Any]:
     zero = lambda obs: np.zeros(1, dtype=np.float32)  # noqa: E731
     out: dict[str, dict[str, list[float]]] = {}
     for i in range(draws):
-        sc = scenario_from_draw(get_family(family).draw(np.random.default_rng(DRAW_SEED0 + i)))
+        sc = draw_scenario(family, DRAW_SEED0 + i)
         env = run.env(sc)
         policies = {"zero": zero, "agent": run.act}
         if not on_loop:
