@@ -20,8 +20,10 @@ import importlib.util
 import math
 import os
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 class OutPathError(ValueError):
@@ -228,3 +230,16 @@ def runs_arg(path: str) -> list[Path]:
     if not runs:
         raise argparse.ArgumentTypeError(f"{path!r} holds no run folders (seed0, ... with a config.json)")
     return runs
+
+
+def finish_study(res: dict[str, Any], summary: Callable[[dict[str, Any]], str], out: Path | None,
+                 t0: float) -> dict[str, Any]:
+    """A study's last step: ``res["wall_s"]`` since ``t0`` (a ``time.perf_counter()``), its
+    ``summary(res)`` printed, ``res`` written to ``out`` (JSON, complete or absent) when given."""
+    from hydro_env.atomic import atomic_write_json
+
+    res["wall_s"] = time.perf_counter() - t0
+    print(summary(res), end="")
+    if out is not None:
+        atomic_write_json(out, res)
+    return res

@@ -181,3 +181,16 @@ def test_runs_arg_lists_run_folders_in_seed_order_and_refuses_none(tmp_path):
     for bad in (tmp_path / "notes", tmp_path / "missing"):
         with pytest.raises(argparse.ArgumentTypeError, match="holds no run folders"):
             runs_arg(str(bad))
+
+
+def test_finish_study_times_prints_and_writes_the_result(tmp_path, capsys):
+    import json
+    import time
+
+    from agents.cli_args import finish_study
+
+    out = tmp_path / "deep" / "r.json"
+    res = finish_study({"x": 1}, lambda r: f"x = {r['x']}\n", out, time.perf_counter() - 2.0)
+    assert res["wall_s"] >= 2.0 and json.loads(out.read_text()) == res
+    assert capsys.readouterr().out == "x = 1\n"
+    assert finish_study({"y": 2}, lambda r: "", None, time.perf_counter())["y"] == 2

@@ -40,12 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.cli_args import fraction_arg, int_arg, out_file_arg, runs_arg
+from agents.cli_args import finish_study, fraction_arg, int_arg, out_file_arg, runs_arg
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
 from agents.performance_monitor import MONITOR_STAT_KEYS, ErrorLevel, MonitorConfig, MonitoredEnv, error_level
 from agents.reference_guard import GuardedEnv, guard_weights, reference_rates
 from agents.selection import geometric_mean
-from hydro_env.atomic import atomic_write_json
 from hydro_env.families import FAMILY_NAMES, draw_scenario
 from hydro_env.suites import load, load_data
 
@@ -235,11 +234,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     envelope = RunEvaluator(a.runs[0], guard=True).envelope  # the runs' training family's
     res = {"envelope": envelope.to_dict(), "suites": suite_weights(envelope),
            "fresh": fresh_draws(a.runs, a.draws, a.family, a.seed0, a.monitor, a.scale)}
-    res["wall_s"] = time.perf_counter() - t0
-    print(markdown(res), end="")
-    if a.out is not None:
-        atomic_write_json(a.out, res)
-    return res
+    return finish_study(res, markdown, a.out, t0)
 
 
 if __name__ == "__main__":

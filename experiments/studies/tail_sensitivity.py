@@ -32,11 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.cli_args import fraction_arg, int_arg, out_file_arg, runs_arg
+from agents.cli_args import finish_study, fraction_arg, int_arg, out_file_arg, runs_arg
 from agents.controller import CONTROLLERS
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
 from agents.reference_guard import GuardedEnv
-from hydro_env.atomic import atomic_write_json
 from hydro_env.families import FAMILY_NAMES, draw_scenario
 
 OOD_FAMILY = "envelope-ood"
@@ -147,11 +146,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     res = sensitivity(a.runs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale, tuple(a.scripted))
-    res["wall_s"] = time.perf_counter() - t0
-    print(markdown(res), end="")
-    if a.out is not None:
-        atomic_write_json(a.out, res)
-    return res
+    return finish_study(res, markdown, a.out, t0)
 
 
 if __name__ == "__main__":
