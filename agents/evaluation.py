@@ -30,6 +30,7 @@ from agents.performance_monitor import (
 from agents.policy import ScriptedPolicy
 from agents.reference_guard import GUARD_STAT_KEYS, GuardConfig, GuardedEnv, guard_config, training_envelope
 from agents.residual import ResidualEnv, ResidualWrapper
+from agents.residual_scale import ScaledEnv, check_scale
 from agents.rollout import L_E, L_T, L_U, rollout
 from agents.statistics import cvar, iqm
 from agents.supervisor import STAT_KEYS, SupervisedEnv, SupervisorConfig, supervisor_config
@@ -155,13 +156,15 @@ class RunEvaluator:
     as the full model does, bit for bit. ``supervisor`` runs every episode under the safety supervisor
     (agents.supervisor); ``guard`` under the reference-envelope guard (agents.reference_guard) of the
     run's training family, outside the supervisor; ``monitor`` under the performance monitor
-    (agents.performance_monitor), outside both.
+    (agents.performance_monitor), outside both. ``scale`` K in (0, 1] multiplies the agent's action
+    (agents.residual_scale: a fraction of its trained authority), inside the guard and outside the
+    supervisor.
     """
 
     def __init__(self, run_dir: str | os.PathLike, model_file: str | None = None,
                  supervisor: bool | SupervisorConfig | None = None,
-                 guard: bool | GuardConfig | None = None, monitor: bool | MonitorConfig | None = None
-                 ) -> None:
+                 guard: bool | GuardConfig | None = None, monitor: bool | MonitorConfig | None = None,
+                 scale: float = 1.0) -> None:
         from agents.training import load_run, run_model_file
 
         self.run_dir = Path(run_dir)
@@ -175,6 +178,7 @@ class RunEvaluator:
         else:
             self.trained_on = make_scenario(cfg.scenario, **cfg.scenario_overrides)
         self.act = sb3_actor(self.model)
+        self.scale = check_scale(scale)
         # the safety supervisor (agents.supervisor) on every episode: True = its default settings;
         # None = as the run trained (its hyperparameter ``supervisor``)
         if supervisor is None:
@@ -216,6 +220,8 @@ class RunEvaluator:
         env = self.env(scenario)
         if self.supervisor is not None:  # its rows add intervention_rate, mean_correction, step_cost_us
             env = SupervisedEnv(env, self.supervisor)
+        if self.scale != 1.0:  # outside the supervisor too, which judges the scaled action
+            env = ScaledEnv(env, self.scale)
         if self.envelope is not None:  # outside the supervisor, which then judges the guarded action
             env = GuardedEnv(env, self.envelope)
         if self.level is not None:  # outermost: it reads the agent's own action
@@ -247,13 +253,13 @@ def evaluate_policy(env: ResidualEnv, act: Callable[[np.ndarray], np.ndarray] | 
 
 def evaluate_run(run_dir: str | os.PathLike, scenario: str | Scenario, seeds: list[int],
                  model_file: str | None = None, supervisor: bool | SupervisorConfig | None = None,
-                 guard: bool | GuardConfig | None = None, monitor: bool | MonitorConfig | None = None
-                 ) -> list[dict[str, Any]]:
+                 guard: bool | GuardConfig | None = None, monitor: bool | MonitorConfig | None = None,
+                 scale: float = 1.0) -> list[dict[str, Any]]:
     """A committed training run on ``scenario``, one episode per seed (:class:`RunEvaluator`; its
     agent by default, or ``model_file``; a full model that is not kept is replaced by its slim
     policy): per-seed metrics with at least ``Az``, ``Mz``, ``violated`` and ``ended_early``."""
-    return RunEvaluator(run_dir, model_file, supervisor=supervisor, guard=guard, monitor=monitor
-                        ).evaluate(scenario, seeds)
+    return RunEvaluator(run_dir, model_file, supervisor=supervisor, guard=guard, monitor=monitor,
+                        scale=scale).evaluate(scenario, seeds)
 
 
 # ----------------------------------------------------------------------------- suite results
@@ -546,7 +552,7 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
              observation: str = "full", time_actions: bool = True,
              progress: Callable[[int, int], None] | None = None,
              supervisor: bool | SupervisorConfig = False, guard: bool | GuardConfig = False,
-             monitor: bool | MonitorConfig = False) -> dict[str, Any]:
+             monitor: bool | MonitorConfig = False, scale: float = 1.0) -> dict[str, Any]:
     """Score ``policy`` on every condition of ``suite`` (its first ``limit``), one episode each with the
     condition's seed, judged as the suite summaries are (:func:`suite_result`, :func:`aggregate`).
 
@@ -568,7 +574,8 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
     and ``guard_rate``. With both, the supervisor judges the guarded action. ``monitor`` (True, or an
     :class:`agents.performance_monitor.MonitorConfig`): a run folder's agent acts under the
     performance monitor, outside the guard and the supervisor; each result adds
-    ``monitor_off_fraction``, ``monitor_probes`` and ``monitor_latched``.
+    ``monitor_off_fraction``, ``monitor_probes`` and ``monitor_latched``. ``scale`` K in (0, 1]: a run
+    folder's agent acts at K times its action (agents.residual_scale).
 
     A wrong-shaped or non-finite action, a model for another observation layout, an unknown suite or
     a policy of none of these kinds raise :class:`PolicyError` with a one-line message.
@@ -589,6 +596,8 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
         raise PolicyError(f"guard: guards a run folder's agent, not a {kind} policy")
     if monitor is not False and kind != "run":
         raise PolicyError(f"monitor: monitors a run folder's agent, not a {kind} policy")
+    if scale != 1.0 and kind != "run":
+        raise PolicyError(f"scale: scales a run folder's agent, not a {kind} policy")
     label = _default_name(policy, kind) if name is None else name
     scenarios, conditions = load(suite)[:limit], load_data(suite)["conditions"][:limit]
     timers: list[_Timed] = []
@@ -606,7 +615,8 @@ def evaluate(policy: Any, suite: str = "envelope-v0", *, name: str | None = None
             if progress is not None:
                 progress(i + 1, len(scenarios))
     elif kind == "run":
-        run = RunEvaluator(os.fspath(policy), supervisor=supervisor, guard=guard, monitor=monitor)
+        run = RunEvaluator(os.fspath(policy), supervisor=supervisor, guard=guard, monitor=monitor,
+                           scale=scale)
         run.act = timed(run.act)
         for i, (sc, c) in enumerate(zip(scenarios, conditions)):
             (m,) = run.evaluate(sc, [int(c["seed"])])
