@@ -92,6 +92,14 @@ SUPERVISED = " (supervised)"  # the suffix of a learned row run under the safety
 GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k", "SAC-residual-ref-on-loop-rate-penalty-300k")
 GUARDED = " (guarded)"
 GUARDED_SUPERVISED = " (guarded and supervised)"  # no comma: --only splits at commas
+# learned groups that also enter guarded at a fraction K of their authority (agents.residual_scale): K
+# chosen on the fresh envelope-ood draws over noise seeds, not on the suites (docs/beyond-the-loop.md)
+SCALED_GROUPS = {"SAC-residual-ref-on-loop-rate-penalty-300k": 0.25}
+
+
+def scaled_suffix(k: float) -> str:
+    """The suffix of a learned row guarded at ``k`` times its action."""
+    return f" (guarded at {k:g} authority)"
 
 
 def log(msg: str) -> None:
@@ -128,6 +136,9 @@ def learned_rows() -> list[dict[str, Any]]:
         if r["name"] in GUARDED_GROUPS:
             rows += [{**r, "name": f"{r['name']}{GUARDED}", "guarded": True},
                      {**r, "name": f"{r['name']}{GUARDED_SUPERVISED}", "guarded": True, "supervised": True}]
+        if r["name"] in SCALED_GROUPS:
+            k = SCALED_GROUPS[r["name"]]
+            rows.append({**r, "name": f"{r['name']}{scaled_suffix(k)}", "guarded": True, "scale": k})
     return rows
 
 
@@ -183,7 +194,8 @@ def score_job(job: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     scripted = job["kind"] in ("scripted", "oracle") or (job["kind"] == "user" and job["spec"] in REGISTRY)
     s = evaluate(_policy(job), job["suite"], name=job["row"], limit=job["limit"], time_actions=not scripted,
-                 supervisor=bool(job.get("supervised")), guard=bool(job.get("guarded")))
+                 supervisor=bool(job.get("supervised")), guard=bool(job.get("guarded")),
+                 scale=float(job.get("scale", 1.0)))
     res = [c["results"][job["row"]] for c in s["conditions"]]
     supervision = {} if not job.get("supervised") else {
         "intervention_rate": [float(r["intervention_rate"]) for r in res]}
@@ -207,7 +219,7 @@ def jobs_for(rows: list[dict[str, Any]], limit: int | None) -> list[dict[str, An
                 jobs.append({"row": row["name"], "kind": row["kind"], "spec": row["spec"],
                              "loop": row.get("loop"), "run_dir": run_dir, "run": i, "suite": suite,
                              "limit": limit, "supervised": bool(row.get("supervised")),
-                             "guarded": bool(row.get("guarded"))})
+                             "guarded": bool(row.get("guarded")), "scale": float(row.get("scale", 1.0))})
     # the learned runs (the longest) first, so that the two workers end together
     return sorted(jobs, key=lambda j: j["kind"] != "learned")
 

@@ -208,6 +208,26 @@ def test_a_guarded_row_is_its_runs_under_the_guard(tmp_path, monkeypatch):
     assert 0.0 <= m["guard_weight_mean"] <= 1.0
 
 
+
+def test_a_scaled_row_is_its_runs_guarded_at_k_times_their_action(tmp_path, monkeypatch):
+    """The scaled row scores its runs through RunEvaluator(guard=True, scale=K) (its first seed, one
+    condition per suite)."""
+    from agents.evaluation import RunEvaluator
+
+    full = lb.learned_rows()
+    monkeypatch.setattr(lb, "learned_rows", lambda: [{**r, "runs": r["runs"][:1]} for r in full])
+    group, k = next(iter(lb.SCALED_GROUPS.items()))
+    name = f"{group}{lb.scaled_suffix(k)}"
+    out = tmp_path / "board"
+    assert lb.main(["--only", name, "--limit", "1", "--no-figures", "--out", str(out)]) == 0
+    row = _row(json.loads((out / "leaderboard.json").read_text()), name)
+    suite = lb.SUITES[0]
+    sc, c = load(suite)[0], load_data(suite)["conditions"][0]
+    (m,) = RunEvaluator(ROOT / row["runs"][0], guard=True, scale=k).evaluate(sc, [int(c["seed"])])
+    (plain,) = RunEvaluator(ROOT / row["runs"][0], guard=True).evaluate(sc, [int(c["seed"])])
+    assert row["scores"][suite]["Az"][0] == [m["Az"]] != [plain["Az"]]
+
+
 def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_twins():
     """lb.BENCHMARKS is the one table of learned sources: each group of each committed summary is a
     row with that benchmark as its spec and its runs, and has its supervised twin."""
@@ -226,5 +246,11 @@ def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_
                 assert gs.get("guarded") is True and gs.get("supervised") is True
                 assert g["runs"] == gs["runs"] == row["runs"]
                 expected += 2
-    assert set(lb.GUARDED_GROUPS) <= set(rows)
+            if group in lb.SCALED_GROUPS:  # and guarded at a fraction of its authority
+                k = lb.SCALED_GROUPS[group]
+                sc = rows[f"{group}{lb.scaled_suffix(k)}"]
+                assert sc.get("guarded") is True and sc["scale"] == k and sc["runs"] == row["runs"]
+                assert "," not in lb.scaled_suffix(k)  # --only splits at commas
+                expected += 1
+    assert set(lb.GUARDED_GROUPS) <= set(rows) and set(lb.SCALED_GROUPS) <= set(rows)
     assert len(rows) == expected and len(lb.BENCHMARKS) == len(set(lb.BENCHMARKS))
