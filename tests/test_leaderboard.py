@@ -189,19 +189,25 @@ def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path, monkeypatch
 
 
 @pytest.mark.costly(6)
+def _score_first_seed_on_one_condition(tmp_path, monkeypatch, name: str):
+    """Row ``name`` scored by the board's CLI on its first seed and each suite's first condition:
+    (its board row, the first suite, that condition's scenario and record)."""
+    full = lb.learned_rows()
+    monkeypatch.setattr(lb, "learned_rows", lambda: [{**r, "runs": r["runs"][:1]} for r in full])
+    out = tmp_path / "board"
+    assert lb.main(["--only", name, "--limit", "1", "--no-figures", "--out", str(out)]) == 0
+    row = _row(json.loads((out / "leaderboard.json").read_text()), name)
+    suite = lb.SUITES[0]
+    return row, suite, load(suite)[0], load_data(suite)["conditions"][0]
+
+
 def test_a_guarded_row_is_its_runs_under_the_guard(tmp_path, monkeypatch):
     """The guarded row scores its runs through RunEvaluator(guard=True) and records the guard's mean
     weight per episode (its first seed, one condition per suite)."""
     from agents.evaluation import RunEvaluator
 
-    full = lb.learned_rows()
-    monkeypatch.setattr(lb, "learned_rows", lambda: [{**r, "runs": r["runs"][:1]} for r in full])
     name = f"{lb.GUARDED_GROUPS[0]}{lb.GUARDED}"
-    out = tmp_path / "board"
-    assert lb.main(["--only", name, "--limit", "1", "--no-figures", "--out", str(out)]) == 0
-    row = _row(json.loads((out / "leaderboard.json").read_text()), name)
-    suite = lb.SUITES[0]
-    sc, c = load(suite)[0], load_data(suite)["conditions"][0]
+    row, suite, sc, c = _score_first_seed_on_one_condition(tmp_path, monkeypatch, name)
     (m,) = RunEvaluator(ROOT / row["runs"][0], guard=True).evaluate(sc, [int(c["seed"])])
     assert row["scores"][suite]["Az"][0] == [m["Az"]]
     assert row["scores"][suite]["guard_weight_mean"][0] == [m["guard_weight_mean"]]
@@ -214,15 +220,9 @@ def test_a_scaled_row_is_its_runs_guarded_at_k_times_their_action(tmp_path, monk
     condition per suite)."""
     from agents.evaluation import RunEvaluator
 
-    full = lb.learned_rows()
-    monkeypatch.setattr(lb, "learned_rows", lambda: [{**r, "runs": r["runs"][:1]} for r in full])
     group, k = next(iter(lb.SCALED_GROUPS.items()))
     name = f"{group}{lb.scaled_suffix(k)}"
-    out = tmp_path / "board"
-    assert lb.main(["--only", name, "--limit", "1", "--no-figures", "--out", str(out)]) == 0
-    row = _row(json.loads((out / "leaderboard.json").read_text()), name)
-    suite = lb.SUITES[0]
-    sc, c = load(suite)[0], load_data(suite)["conditions"][0]
+    row, suite, sc, c = _score_first_seed_on_one_condition(tmp_path, monkeypatch, name)
     (m,) = RunEvaluator(ROOT / row["runs"][0], guard=True, scale=k).evaluate(sc, [int(c["seed"])])
     (plain,) = RunEvaluator(ROOT / row["runs"][0], guard=True).evaluate(sc, [int(c["seed"])])
     assert row["scores"][suite]["Az"][0] == [m["Az"]] != [plain["Az"]]

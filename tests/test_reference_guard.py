@@ -30,6 +30,7 @@ from hydro_env.families import get_family
 from hydro_env.multisine import MultiSineReference
 from hydro_env.reference import SineReference, reference_from_dict
 from hydro_env.scenarios import make_scenario
+from tests.residual_play import play
 
 
 def test_rates_of_a_sine_are_its_closed_form() -> None:
@@ -89,18 +90,6 @@ def _loop_env(ref: SineReference) -> ResidualEnv:
                        base_controller="C1-AW", error_mean_s=0.2, integral_prior_gain=2.0)
 
 
-def _play(env: gym.Env, actions: np.ndarray, seed: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    obs, _ = env.reset(seed=seed)
-    blocks, observations = [], [obs]
-    for a in actions:
-        obs, _, terminated, truncated, _ = env.step(np.array([a], dtype=np.float32))
-        blocks.append(env.last_block.copy())
-        observations.append(obs)
-        if terminated or truncated:
-            break
-    return np.concatenate(blocks), np.array(observations)
-
-
 ENVELOPE = ReferenceEnvelope(0.05, 0.3, "test", GuardConfig())
 SLOW = SineReference(amplitude=0.01, omega=2.0, rise_time=1.0)  # RMS rates 0.014 m/s, 0.028 m/s^2
 FAST = SineReference(amplitude=0.02, omega=8.0, rise_time=0.01)  # 0.11 m/s, 0.9 m/s^2: outside
@@ -108,9 +97,9 @@ FAST = SineReference(amplitude=0.02, omega=8.0, rise_time=0.01)  # 0.11 m/s, 0.9
 
 def test_inside_the_envelope_the_agent_acts_bit_for_bit() -> None:
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, 150)
-    plain = _play(_loop_env(SLOW), actions)
+    plain = play(_loop_env(SLOW), actions)
     env = GuardedEnv(_loop_env(SLOW), ENVELOPE)
-    guarded = _play(env, actions)
+    guarded = play(env, actions)
     assert np.array_equal(plain[0], guarded[0]) and np.array_equal(plain[1], guarded[1])
     assert env.episode_stats() == {"guard_weight_mean": 1.0, "guard_rate": 0.0}
     assert set(env.episode_stats()) == set(GUARD_STAT_KEYS)
@@ -118,13 +107,13 @@ def test_inside_the_envelope_the_agent_acts_bit_for_bit() -> None:
 
 def test_outside_the_envelope_the_loop_acts_bit_for_bit() -> None:
     actions = np.random.default_rng(1).uniform(-1.0, 1.0, 150)
-    loop = _play(_loop_env(FAST), np.zeros(150))
+    loop = play(_loop_env(FAST), np.zeros(150))
     env = GuardedEnv(_loop_env(FAST), ENVELOPE)
-    guarded = _play(env, actions)
+    guarded = play(env, actions)
     assert np.array_equal(loop[0], guarded[0]) and np.array_equal(loop[1], guarded[1])
     assert env.episode_stats()["guard_rate"] == 1.0 and env.last_weight == 0.0
     # and the agent's actions do matter here without the guard (the test can fail)
-    assert not np.array_equal(loop[0], _play(_loop_env(FAST), actions)[0])
+    assert not np.array_equal(loop[0], play(_loop_env(FAST), actions)[0])
 
 
 def test_in_the_fade_the_action_is_scaled_by_the_weight() -> None:
@@ -132,12 +121,12 @@ def test_in_the_fade_the_action_is_scaled_by_the_weight() -> None:
     half = ReferenceEnvelope(0.11 / 1.1, 10.0, "test", GuardConfig(fade=0.2))  # ~0.11 m/s: w about 0.5
     a = np.full(60, 0.8)
     env = GuardedEnv(_loop_env(FAST), half)
-    guarded = _play(env, a)
+    guarded = play(env, a)
     w = env.last_weight
     assert 0.0 < w < 1.0
     rates = reference_rates(FAST, 10.0, half.config)
     ws = guard_weights(rates, half)[:60]
-    plain = _play(_loop_env(FAST), np.array([np.float32(wk * np.float32(0.8)) for wk in ws]))
+    plain = play(_loop_env(FAST), np.array([np.float32(wk * np.float32(0.8)) for wk in ws]))
     assert np.array_equal(plain[0], guarded[0])
 
 

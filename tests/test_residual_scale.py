@@ -15,6 +15,7 @@ from agents.residual_scale import ScaledEnv, check_scale
 from hydro_env.families import draw_scenario
 from hydro_env.reference import SineReference
 from hydro_env.scenarios import make_scenario
+from tests.residual_play import play
 
 GROUP = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
          / "SAC-residual-ref-on-loop-activity-300k")
@@ -26,27 +27,15 @@ def _loop_env() -> ResidualEnv:
                        base_controller="C1-AW", error_mean_s=0.2, integral_prior_gain=2.0)
 
 
-def _play(env: gym.Env, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    obs, _ = env.reset(seed=4)
-    blocks, observations = [], [obs]
-    for a in actions:
-        obs, _, terminated, truncated, _ = env.step(np.array([a], dtype=np.float32))
-        blocks.append(env.last_block.copy())
-        observations.append(obs)
-        if terminated or truncated:
-            break
-    return np.concatenate(blocks), np.array(observations)
-
-
 @pytest.mark.parametrize("k", [1.0, 0.25, 0.3])
 def test_the_scaled_env_is_the_env_fed_k_times_the_action(k: float) -> None:
     actions = np.random.default_rng(1).uniform(-1.0, 1.0, 120)
-    scaled = _play(ScaledEnv(_loop_env(), k), actions)
+    scaled = play(ScaledEnv(_loop_env(), k), actions)
     # the wrapper's product: the float32 action times k in float64, then stored as float32
-    fed = _play(_loop_env(), (k * actions.astype(np.float32).astype(np.float64)).astype(np.float32))
+    fed = play(_loop_env(), (k * actions.astype(np.float32).astype(np.float64)).astype(np.float32))
     assert np.array_equal(scaled[0], fed[0]) and np.array_equal(scaled[1], fed[1])
     if k != 1.0:  # and it is another episode than the agent's own
-        assert not np.array_equal(scaled[0], _play(_loop_env(), actions)[0])
+        assert not np.array_equal(scaled[0], play(_loop_env(), actions)[0])
 
 
 def test_a_non_finite_action_reaches_the_env_as_it_came() -> None:
