@@ -30,8 +30,8 @@ def test_the_counts_of_failing_pairs_over_noise_seeds() -> None:
 
 @pytest.mark.costly(6)
 def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
-    """The first noise seed's agent episode is RunEvaluator's on the draw's own seed; the second is
-    another episode; the file holds what the call returns."""
+    """The first noise seed's agent episode (at half its action) is RunEvaluator(scale=0.5)'s on the
+    draw's own seed; the second is another episode; the file holds what the call returns."""
     import json
 
     from agents.evaluation import RunEvaluator
@@ -41,28 +41,14 @@ def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
              / "SAC-residual-ref-on-loop-activity-300k")
     out = tmp_path / "t.json"
     res = study.main(["--runs", str(group), "--draws", "1", "--noise", "2", "--scripted", "C1-AW",
-                      "--out", str(out)])
+                      "--scale", "0.5", "--out", str(out)])
     assert json.loads(out.read_text())["agent_Az"] == res["agent_Az"]
     az = np.array(res["agent_Az"])
     assert az.shape == (5, 1, 2) and np.all(az[:, 0, 0] != az[:, 0, 1])
     sc = study.draw_scenario(study.OOD_FAMILY, study.SEED0)
-    (m,) = RunEvaluator(group / "seed0").evaluate(sc, [study.SEED0])
+    (m,) = RunEvaluator(group / "seed0", scale=0.5).evaluate(sc, [study.SEED0])
     assert az[0, 0, 0] == m["Az"]
     assert res["agent"]["pairs"] == 5 and res["loop"]["noise_seeds"] == 2
     # a scripted row: C1-AW against itself is one row of draws that never fails, on the same episodes
     own = res["scripted"]["C1-AW"]
     assert own["Az"] == res["C1-AW_Az"] and own["pairs"] == 1 and own["expected_failing"] == 0.0
-
-
-def test_the_scaled_agent_is_the_agent_at_k_times_its_action(tmp_path) -> None:
-    from agents.evaluation import RunEvaluator, evaluate_policy
-    from experiments.studies import tail_sensitivity as study
-
-    run_dir = (Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k" / "runs"
-               / "SAC-residual-ref-on-loop-activity-300k" / "seed0")
-    sc = study.draw_scenario(study.OOD_FAMILY, study.SEED0)
-    run = RunEvaluator(run_dir)
-    (m,) = evaluate_policy(run.env(sc), lambda obs: 0.5 * np.asarray(run.act(obs), dtype=np.float64),
-                           [study.SEED0])
-    assert study.agent_episodes(run, sc, [study.SEED0], 0.5) == [m["Az"]]
-    assert study.agent_episodes(run, sc, [study.SEED0], 1.0) != [m["Az"]]

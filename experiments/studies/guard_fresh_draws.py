@@ -23,9 +23,8 @@ With ``--monitor`` the guarded agent also plays each draw under the performance 
 level measured per run on its training family; the output adds each episode's monitor figures.
 
 With ``--scale`` the unguarded agent also plays each draw with its action multiplied by each K in
-(0, 1] before the environment takes it (``scaled-K``): a residual of K times the authority it trained
-with, deployed without training (its observation's previous action is the scaled one, as for the
-guard's weight).
+(0, 1] before the environment takes it (``scaled-K``, agents.residual_scale): a residual of K times
+the authority it trained with, deployed without training.
 
 Prints a Markdown summary; ``--out`` writes the figures as JSON. The study of docs/beyond-the-loop.md.
 """
@@ -44,6 +43,7 @@ from agents.cli_args import finish_study, fraction_arg, int_arg, out_file_arg, r
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
 from agents.performance_monitor import MONITOR_STAT_KEYS, ErrorLevel, MonitorConfig, MonitoredEnv, error_level
 from agents.reference_guard import GuardedEnv, guard_weights, reference_rates
+from agents.residual_scale import ScaledEnv
 from agents.selection import geometric_mean
 from hydro_env.families import FAMILY_NAMES, draw_scenario
 from hydro_env.suites import load, load_data
@@ -100,20 +100,18 @@ def play(run: RunEvaluator, scenarios: list[Any], seeds: list[int], mode: str,
     """One episode per draw: ``mode`` one of :data:`MODES` (loop: a = 0), of :data:`MONITOR_MODES`
     (the guarded agent under the monitor of ``level``) or :func:`scaled_mode` (the unguarded agent's
     action times K)."""
-    act = run.act
-    if mode.startswith(SCALED):
-        k = float(mode[len(SCALED):])
-        act = lambda obs: k * np.asarray(run.act(obs), dtype=np.float64)  # noqa: E731
     out = []
     for sc, seed in zip(scenarios, seeds):
         env = run.env(sc)
-        if mode not in ("loop", "agent") and not mode.startswith(SCALED):
+        if mode.startswith(SCALED):
+            env = ScaledEnv(env, float(mode[len(SCALED):]))
+        elif mode not in ("loop", "agent"):
             env = GuardedEnv(env, dataclasses.replace(
                 run.envelope, config=dataclasses.replace(run.envelope.config, latch=mode == "latched")))
         if mode in MONITOR_MODES:
             env = MonitoredEnv(env, level)
         try:
-            (m,) = evaluate_policy(env, None if mode == "loop" else act, [seed])
+            (m,) = evaluate_policy(env, None if mode == "loop" else run.act, [seed])
         finally:
             env.close()
         out.append({"Az": float(m["Az"]), "violated": bool(m["violated"]),

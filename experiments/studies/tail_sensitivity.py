@@ -10,7 +10,7 @@ This study measures it. Each draw of ``--family`` (seeds ``--seed0`` on; by defa
 50,000, the fresh draws of experiments.studies.guard_fresh_draws) is played ``--noise`` times, the
 measurement noise seeded s + NOISE_STRIDE j for j = 0 .. noise - 1 (j = 0 is that study's episode),
 by C1-AW, by the loop (each run's a = 0) and by each run's agent (under the reference-envelope guard
-with ``--guard``; its action times K with ``--scale``, as guard_fresh_draws' ``scaled-K``), and by
+with ``--guard``; its action times K with ``--scale``: agents.residual_scale), and by
 each ``--scripted`` controller (e.g. MPC: one row of draws, not of pairs). A controller's pair
 fails on noise seed j when its Az is more than 10 % above C1-AW's on the same noise seed.
 
@@ -35,7 +35,6 @@ import numpy as np
 from agents.cli_args import finish_study, fraction_arg, int_arg, out_file_arg, runs_arg
 from agents.controller import CONTROLLERS
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
-from agents.reference_guard import GuardedEnv
 from hydro_env.families import FAMILY_NAMES, draw_scenario
 
 OOD_FAMILY = "envelope-ood"
@@ -59,20 +58,6 @@ def tail_figures(ratio: np.ndarray) -> dict[str, Any]:
             "failing_share": share.tolist()}
 
 
-def agent_episodes(run: RunEvaluator, sc: Any, noise_seeds: list[int], scale: float) -> list[float]:
-    """The run's agent on ``sc``, one episode per noise seed: its Az, the action times ``scale``."""
-    if scale == 1.0:
-        return [m["Az"] for m in run.evaluate(sc, noise_seeds)]
-    env = run.env(sc)
-    if run.envelope is not None:
-        env = GuardedEnv(env, run.envelope)
-    try:
-        return [m["Az"] for m in evaluate_policy(
-            env, lambda obs: scale * np.asarray(run.act(obs), dtype=np.float64), noise_seeds)]
-    finally:
-        env.close()
-
-
 def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMILY, seed0: int = SEED0,
                 guard: bool = False, scale: float = 1.0, scripted: tuple[str, ...] = ()) -> dict[str, Any]:
     seeds = [seed0 + i for i in range(n)]
@@ -82,7 +67,7 @@ def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMI
                      for sc, nss in zip(scenarios, noise_seeds)])
     loop, agent = [], []
     for d in run_dirs:
-        run = RunEvaluator(d, guard=guard)
+        run = RunEvaluator(d, guard=guard, scale=scale)
         lp, ag = [], []
         for sc, nss in zip(scenarios, noise_seeds):
             env = run.env(sc)
@@ -90,7 +75,7 @@ def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMI
                 lp.append([m["Az"] for m in evaluate_policy(env, None, nss)])
             finally:
                 env.close()
-            ag.append(agent_episodes(run, sc, nss, scale))
+            ag.append([m["Az"] for m in run.evaluate(sc, nss)])
         loop.append(lp)
         agent.append(ag)
     loop_az, agent_az = np.array(loop), np.array(agent)
