@@ -38,10 +38,8 @@ import gymnasium as gym
 import numpy as np
 
 from agents.hyperparams import check_int, optional_config
-from agents.residual import ResidualWrapper
-from hydro_env.env import action_value
+from agents.residual import ResidualWrapper, scaled_action
 from hydro_env.reference import Reference, reference_from_dict, reference_grid
-from hydro_env.saturation import clip_unit
 from hydro_env.validation import check_fields, check_range
 
 # per-episode figures of :meth:`GuardedEnv.episode_stats`, and what a guarded suite row carries
@@ -175,11 +173,7 @@ class GuardedEnv(ResidualWrapper):
         k = self.residual.base_env.step_index // self.residual.hold
         w = float(self._w[min(k, len(self._w) - 1)]) if len(self._w) else 1.0
         if w < 1.0:
-            a = np.asarray(action, dtype=float).reshape(-1)
-            # a malformed or non-finite action passes as it came: the env beneath refuses it, or the
-            # supervisor replaces it by its fallback, as without the guard
-            if a.shape == (1,) and math.isfinite(a[0]):
-                action = np.array([w * clip_unit(action_value(action))], dtype=np.float32)
+            action = scaled_action(action, w)
         self._k = k + 1
         self.last_weight = w
         return self.env.step(action)

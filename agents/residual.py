@@ -417,6 +417,17 @@ class ResidualWrapper(gym.Wrapper):
         return {}
 
 
+def scaled_action(action: Any, k: float) -> Any:
+    """``action`` times ``k`` (clipped to [-1, 1] first) as a float32 array of one, what the
+    scaling wrappers (agents.reference_guard, agents.residual_scale) pass on. A malformed or
+    non-finite action is returned as it came, for the env beneath (or the safety supervisor) to
+    refuse or replace, as without the wrapper."""
+    a = np.asarray(action, dtype=float).reshape(-1)
+    if a.shape == (1,) and math.isfinite(a[0]):
+        return np.array([k * clip_unit(action_value(action))], dtype=np.float32)
+    return action
+
+
 def check_error_activity(tau_s: float, window_s: float, agent_period: float | None = None
                          ) -> tuple[float, float]:
     """(error_activity_s, error_activity_window_s) as floats: 0 (none) or at least the agent period

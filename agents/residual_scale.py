@@ -15,15 +15,11 @@ replace, as without the wrapper.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
-from agents.residual import ResidualWrapper
-from hydro_env.env import action_value
-from hydro_env.saturation import clip_unit
+from agents.residual import ResidualWrapper, scaled_action
 from hydro_env.validation import check_range
 
 
@@ -41,7 +37,5 @@ class ScaledEnv(ResidualWrapper):
 
     def step(self, action: Any):
         if self.scale < 1.0:
-            a = np.asarray(action, dtype=float).reshape(-1)
-            if a.shape == (1,) and math.isfinite(a[0]):
-                action = np.array([self.scale * clip_unit(action_value(action))], dtype=np.float32)
+            action = scaled_action(action, self.scale)
         return self.env.step(action)
