@@ -133,6 +133,9 @@ REGISTRY: dict[str, ControllerEntry] = {
 CONTROLLERS = tuple(REGISTRY)
 # the base controllers a residual agent or ILC builds on (both run the C1 kernel, KIND_C1)
 BASES = ("C1", "C1-AW")
+# the base controllers a residual agent builds on: the compiled ones, and the MPC (a Python object,
+# called once per period by agents.residual.python_block and told the command the plant received)
+RESIDUAL_BASES = (*BASES, "MPC")
 
 
 class ScriptedController:
@@ -166,6 +169,10 @@ class ScriptedController:
 
     def __call__(self, meas: np.ndarray) -> float:
         return controller_step(self.kind, meas, self.nominal, self.params, self.state, self.dt, self.held)
+
+    def applied(self, u: float) -> None:
+        """The command [V] the plant received this period, for a law that predicts with it (the
+        MPC's estimator); the compiled laws do not (C1-AW models its saturation itself)."""
 
     def __repr__(self) -> str:
         return f"ScriptedController({self.name!r})"

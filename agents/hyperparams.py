@@ -23,7 +23,7 @@ from typing import Any, TypeVar
 
 from agents.residual import (
     ACTION_PENALTY_MAX,
-    BASES,
+    RESIDUAL_BASES,
     REWARD_BASELINES,
     REWARD_ERROR_SCALES_RANGE,
     REWARD_WINDOWS,
@@ -253,12 +253,12 @@ class ResidualSACConfig(SACConfig):
     actor_delay: int = 2_000
     warmup_noise: float = 0.1
     voltage_authority_factor: float = 1.0
-    base_controller: str = "C1"          # agents.residual.BASES: "C1" or "C1-AW"
+    base_controller: str = "C1"          # agents.residual.RESIDUAL_BASES: "C1", "C1-AW" or "MPC"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        set_("base_controller", check_choice("base_controller", self.base_controller, BASES))
+        set_("base_controller", check_choice("base_controller", self.base_controller, RESIDUAL_BASES))
         set_("actor_delay", check_int("actor_delay", self.actor_delay, 0))
         set_("warmup_noise", check_real("warmup_noise", self.warmup_noise, 0.0, 1.0))
         set_("voltage_authority_factor",

@@ -542,6 +542,13 @@ class MPCController:
         self.state[S_STATUS] = status
         return u
 
+    def applied(self, u: float) -> None:
+        """The command [V] the plant received this period when another part changed this MPC's (a
+        residual on its command, agents.residual): the estimator predicts the next period with it,
+        saturated at u_limit as the MPC's own command is."""
+        umax = self.config.u_limit
+        self.state[S_ULAST] = min(max(float(u), -umax), umax)
+
     def stats(self) -> dict[str, float]:
         """The episode so far: periods, solve time percentiles [ms] (the estimator, the linearisation
         and the QP, with the Python call; wall ``solve_ms_*`` and thread CPU ``solve_cpu_ms_*``),

@@ -89,11 +89,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.controller import BASES as BASES  # re-exported: the residual agents' base controllers
-from agents.controller import KIND_C1, ScriptedController, controller_step, make_controller
+from agents.controller import BASES as BASES  # re-exported: the compiled base controllers
+from agents.controller import KIND_C1, KIND_OBJECT, ScriptedController, controller_step, make_controller
+from agents.controller import RESIDUAL_BASES as RESIDUAL_BASES  # re-exported: every residual agent's base
 from agents.integral_action import ERROR_MEAN_FIELD as ERROR_MEAN_FIELD  # re-exported
 from agents.integral_action import integral_action
-from hydro_env.core import O_ERROR, O_REWARD, EpisodeSpec, KernelModel, SimArrays, control_step
+from hydro_env.core import O_ERROR, O_REWARD, EpisodeSpec, KernelModel, SimArrays, control_step, step_sim
 from hydro_env.env import HydroServoEnv, action_value
 from hydro_env.jit import njit
 from hydro_env.measurement import M_DDYD, M_DF1, M_DF2, M_DYD, M_F1, M_F2, M_YD
@@ -170,8 +171,11 @@ class ResidualEnv(gym.Wrapper):
                              f"control period {dt} s")
         self.hold = int(round(ratio))
         self.agent_period = self.hold * dt
-        self.base_controller = check_choice("base_controller", base_controller, BASES)
+        self.base_controller = check_choice("base_controller", base_controller, RESIDUAL_BASES)
         self.c1: ScriptedController = make_controller(self.base_controller, sc)
+        # a base that is a Python object (the MPC) runs in python_block, the compiled laws in
+        # residual_block; the same periods either way
+        self.object_base = self.c1.kind == KIND_OBJECT
         if authority_V == "auto":
             factor = check_range("authority_factor", authority_factor, 1e-3, 1e3)
             scale = c1_command_scale(sc, base=self.base_controller) if channel == "voltage" else 0.0
@@ -216,6 +220,10 @@ class ResidualEnv(gym.Wrapper):
             raise ValueError(f"reward_error_scales = {reward_error_scales!r} rescales the agent's reward but "
                              "not the base's on the shadow plant: with reward_baseline = 'base' it must "
                              "be 1.0")
+        if self.reward_baseline == "base" and self.object_base:
+            raise ValueError(f"reward_baseline = 'base' runs the base on a compiled shadow plant; "
+                             f"base_controller = {base_controller!r} is not compiled (accepted there: "
+                             "'none')")
         if self.reward_baseline == "base" and self.channel == "none":
             raise ValueError("reward_baseline = 'base' needs a base controller; channel = 'none' has "
                              "none (accepted there: 'none')")
@@ -358,11 +366,19 @@ class ResidualEnv(gym.Wrapper):
             code, settings = 3, (float(b), *settings[1:])
             if brake != 0.0:
                 applied = float(brake)
-        status, n, rsum, u, u_req = residual_block(
-            code, applied, self.hold, k0, c.model_args, c.episode_args,
-            self._sim_args, normals,
-            (ctrl.params, ctrl.state, ctrl.nominal, ctrl.held), settings,
-            self._d, self._scratch, self._trace, self._reward_k)
+        if self.object_base and code != 2:
+            if code == 3:
+                raise ValueError(f"the fallback seam (agents.supervisor) predicts with a compiled base; "
+                                 f"base_controller = {self.base_controller!r} is not compiled")
+            status, n, rsum, u, u_req = python_block(
+                code, applied, self.hold, k0, c.model_args, c.episode_args, self._sim_args, normals,
+                ctrl, settings, self._d, self._scratch, self._trace, self._reward_k)
+        else:
+            status, n, rsum, u, u_req = residual_block(
+                code, applied, self.hold, k0, c.model_args, c.episode_args,
+                self._sim_args, normals,
+                (ctrl.params, ctrl.state, ctrl.nominal, ctrl.held), settings,
+                self._d, self._scratch, self._trace, self._reward_k)
         if self.reward_error_scales != 1.0:  # the same periods, on the rescaled error
             rsum = self._rescaled_reward_sum(k0, n)
         if self._shadow is not None:
@@ -481,6 +497,40 @@ def _extend_observation(base, u_base, u_scale, no_base, prev_a, d, ref_amp, ref_
 
 
 @njit
+def shape_reference(target, w, margin_frac, dt, meas, dstate, shaped):
+    """One control period of the reference channel: ``shaped`` (a copy of ``meas``) gets yd + d and
+    its derivatives, d the filter state ``dstate`` = (d, dd/dt) after its projection onto the band
+    that keeps yd + d at least margin_frac (F1 + F2) inside the bounds; the filter, driven toward
+    ``target`` [m] (clipped to the band) at w [rad/s], then advances one period dt. Returns (d, dd/dt)
+    as the base controller tracks them this period."""
+    f1, f2, yd = meas[M_F1], meas[M_F2], meas[M_YD]
+    m = margin_frac * (f1 + f2)
+    lo = -f1 + m - yd  # the band of d that keeps yd + d at least m inside
+    hi = f2 - m - yd
+    target = min(max(target, lo), hi)
+    d, dd = dstate[0], dstate[1]
+    # the filter lags behind moving bounds: project its state onto the band, the rate onto the
+    # edge's rate when pushing outward (dm/dt = margin_frac (dF1 + dF2))
+    dm = margin_frac * (meas[M_DF1] + meas[M_DF2])
+    if d < lo:
+        d = lo
+        dd = max(dd, -meas[M_DF1] + dm - meas[M_DYD])
+    elif d > hi:
+        d = hi
+        dd = min(dd, meas[M_DF2] - dm - meas[M_DYD])
+    ddd = w * w * (target - d) - 2.0 * w * dd
+    shaped[M_YD] += d
+    shaped[M_DYD] += dd
+    shaped[M_DDYD] += ddd
+    # semi-implicit Euler: stable for w dt < 2 (0.03 at 5 Hz and 1 ms)
+    d_now, dd_now = d, dd
+    dd += ddd * dt
+    dstate[0] = d + dd * dt
+    dstate[1] = dd
+    return d_now, dd_now
+
+
+@njit
 def residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, normals, c1_args, settings,
                    dstate, scratch, trace, reward_steps):
     """Advance ``hold`` control periods of C1 + residual on the env's arrays, in one compiled call.
@@ -516,30 +566,8 @@ def residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, nor
             for i in range(meas.shape[0]):  # not shaped[:] = meas, whose shape check compiles
                 shaped[i] = meas[i]        # numba's string formatting (3-5 s on a cold cache)
             if channel == 1:
-                f1, f2, yd = meas[M_F1], meas[M_F2], meas[M_YD]
-                m = margin_frac * (f1 + f2)
-                lo = -f1 + m - yd  # the band of d that keeps yd + d at least m inside
-                hi = f2 - m - yd
-                target = min(max(a * ref_amp, lo), hi)
-                d, dd = dstate[0], dstate[1]
-                # the filter lags behind moving bounds: project its state onto the band, the rate
-                # onto the edge's rate when pushing outward (dm/dt = margin_frac (dF1 + dF2))
-                dm = margin_frac * (meas[M_DF1] + meas[M_DF2])
-                if d < lo:
-                    d = lo
-                    dd = max(dd, -meas[M_DF1] + dm - meas[M_DYD])
-                elif d > hi:
-                    d = hi
-                    dd = min(dd, meas[M_DF2] - dm - meas[M_DYD])
-                ddd = w * w * (target - d) - 2.0 * w * dd
-                shaped[M_YD] += d
-                shaped[M_DYD] += dd
-                shaped[M_DDYD] += ddd
-                trace[j, 2], trace[j, 3] = d, dd
-                # semi-implicit Euler: stable for w dt < 2 (0.03 at 5 Hz and 1 ms)
-                dd += ddd * dt
-                dstate[0] = d + dd * dt
-                dstate[1] = dd
+                trace[j, 2], trace[j, 3] = shape_reference(a * ref_amp, w, margin_frac, dt, meas, dstate,
+                                                           shaped)
             u_base = controller_step(KIND_C1, shaped, nominal, cparams, cstate, dt, held)
             u_req = u_base + (a * authority if channel == 0 else 0.0)
         u = saturate(u_req, u_max)
@@ -555,6 +583,48 @@ def residual_block(channel, a, hold, k0, model_args, episode_args, sim_args, nor
         if k0 + n >= k_end:
             break
     return status, n, rsum, u, u_req
+
+
+def python_block(channel: int, a: float, hold: int, k0: int, model_args: tuple, episode_args: tuple,
+                 sim_args: tuple, normals: np.ndarray, controller: Any, settings: tuple, dstate: np.ndarray,
+                 scratch: np.ndarray, trace: np.ndarray, reward_steps: tuple[int, int]
+                 ) -> tuple[int, int, float, float, float]:
+    """:func:`residual_block` on the voltage (0) and reference (1) channels for a base that is a
+    Python object, ``controller(meas) -> u`` with ``controller.applied(u)`` (the MPC): the same
+    periods, the same reference shaping (:func:`shape_reference`) and plant kernel, the same returns
+    and trace, with the base called once per period from Python. In a period where the residual
+    changed the base's command, the base is told the command the plant received (its estimator
+    predicts with it). Given a compiled law as an
+    object (ScriptedController, whose ``applied`` does nothing) it gives residual_block's results bit
+    for bit (tests/test_residual_object_base.py)."""
+    if channel not in (0, 1):
+        raise ValueError(f"channel = {channel!r}: python_block runs the voltage (0) and reference (1) "
+                         "channels")
+    dt, n_steps, u_max = episode_args[0], episode_args[1], episode_args[2]
+    authority, ref_amp, w, margin_frac = settings
+    k_lo, k_hi = reward_steps
+    x, work, _, meas, out = sim_args
+    shaped = np.empty(meas.shape[0])
+    status, n, rsum, u, u_req = STATUS_OK, 0, 0.0, 0.0, 0.0
+    for j in range(hold):
+        shaped[:] = meas
+        d = dd = 0.0
+        if channel == 1:
+            d, dd = shape_reference(a * ref_amp, w, margin_frac, dt, meas, dstate, shaped)
+        u_base = float(controller(shaped))
+        u_req = u_base + (a * authority if channel == 0 else 0.0)
+        u = float(saturate(u_req, u_max))
+        if u_req != u_base:  # the residual changed the base's command (a = 0: the base alone, bit for bit)
+            controller.applied(u)
+        scratch[0] = u_base
+        status = step_sim((k0 + j) * dt, u, *model_args, x, work, normals[j], meas, out)
+        if k_lo <= k0 + j + 1 <= k_hi:
+            rsum += out[O_REWARD]
+        trace[j, 0], trace[j, 1], trace[j, 2], trace[j, 3] = out[O_ERROR], u, d, dd
+        n = j + 1
+        if status != STATUS_OK or k0 + n >= n_steps:
+            break
+    return int(status), n, rsum, u, u_req
 
 
 class _Shadow:

@@ -34,7 +34,7 @@ import numpy as np
 
 from agents.controller import ScriptedController, make_controller
 from agents.hyperparams import check_int, optional_config
-from agents.residual import CHANNEL_CODE, ResidualEnv, ResidualWrapper, residual_block
+from agents.residual import BASES, CHANNEL_CODE, ResidualEnv, ResidualWrapper, residual_block
 from hydro_env.core import N_NORMALS, N_OUT, O_MARGIN, STATUS_OK
 from hydro_env.disturbance import Disturbance
 from hydro_env.dynamics import WORK_SHAPE
@@ -233,6 +233,9 @@ class Supervisor:
         self.config = SupervisorConfig() if config is None else config
         if not isinstance(self.config, SupervisorConfig):
             raise TypeError(f"config must be a SupervisorConfig, got {type(self.config).__name__}")
+        if env.object_base and env.channel != "none":
+            raise ValueError(f"the supervisor predicts with the base's compiled law; base_controller = "
+                             f"{env.base_controller!r} is not compiled (allowed: {list(BASES)})")
         self.code = CHANNEL_BLEND if env.channel == "none" else CHANNEL_CODE[env.channel]
         # the prediction's own SimArrays (fields in order) and scratch
         self._pred = (np.zeros(5), np.zeros(WORK_SHAPE), np.zeros(N_NORMALS), np.zeros(N_MEAS),

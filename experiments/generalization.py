@@ -66,7 +66,7 @@ from agents.output_folder import (
     digest_of,
     read_owner,
 )
-from agents.residual import BASES
+from agents.residual import BASES, RESIDUAL_BASES
 from agents.sac import AGENT_KINDS, agent_config
 from agents.suite_evaluation import EVAL_SEED0, aggregate_one
 from agents.supervisor import STAT_KEYS
@@ -114,7 +114,7 @@ class LearnedGroup:
             raise ValueError(f"learned group {self.name!r}: seeds = {self.seeds!r}; allowed an integer in "
                              "[1, 100]")
         if self.base is not None:
-            check_choice(f"learned group {self.name!r} base", self.base, BASES)
+            check_choice(f"learned group {self.name!r} base", self.base, RESIDUAL_BASES)
         if self.curriculum is not None:
             from hydro_env.curriculum import WideningCurriculum
 

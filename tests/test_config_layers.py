@@ -113,9 +113,9 @@ def test_each_error_is_one_line_naming_the_file(tmp_path: Path) -> None:
 
 
 def test_the_committed_configurations_are_a_base_and_overlays() -> None:
-    """28 files: the base holds the whole benchmark, each variant only its patch over it and at most a
+    """29 files: the base holds the whole benchmark, each variant only its patch over it and at most a
     one-line note (the research notes live in docs/generalization-variants.md)."""
-    assert len(VARIANTS) == 28
+    assert len(VARIANTS) == 29
     base = json.loads((CONFIGS / "generalization.json").read_text())
     assert "extends" not in base and "description" not in base
     docs = (ROOT / "docs" / "generalization-variants.md").read_text()
