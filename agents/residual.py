@@ -19,7 +19,14 @@ C1 runs every control period (1 ms) on the raw measurement; the agent decides ev
   feasible (the pressure-limited acceleration suffices).
 - ``"none"``: no base controller, u = u_max a (pure SAC on the same environment and decision rate).
 
-a = 0 gives C1 exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0). On an env that draws
+The base (``base_controller``, one of :data:`RESIDUAL_BASES`): C1 or C1-AW, compiled laws whose agent
+period runs in one compiled call (:func:`residual_block`), or the nominal MPC (agents.mpc), a Python
+object that :func:`python_block` calls once per period with the same reference shaping and plant
+kernel; where the residual changed its command, the MPC's estimator is told the command applied. What
+runs the base's compiled law elsewhere refuses the MPC: the reward baseline ``"base"``'s shadow plant
+and the safety supervisor's prediction.
+
+a = 0 gives C1 exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0); so for every base. On an env that draws
 its scenario from a family, the base controller is rebuilt at every reset for the draw's nominal
 plant. The observation is the environment's (see hydro_env.observation; its layout, "full" or
 "deployable", is the wrapped env's) plus four features: symlog(u_C1 / s) (the base action),

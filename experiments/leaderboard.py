@@ -59,7 +59,7 @@ import numpy as np
 
 from agents import statistics as st
 from agents.cli_args import OutPathError, check_out_dir
-from agents.controller import REGISTRY
+from agents.controller import BASES, REGISTRY
 from agents.evaluation import PolicyError, ResidualAgent, evaluate, policy_kind
 from agents.figures import write_figure
 from agents.integral_action import IntegralLoop
@@ -130,8 +130,10 @@ def learned_rows() -> list[dict[str, Any]]:
             rows.append({"name": group, "kind": "learned", "spec": str(bench.relative_to(ROOT)),
                          "runs": dirs, "training": training_cost(dirs)})
     plain = list(rows)
-    # the same agents under the safety supervisor (agents.supervisor, its default settings)
-    rows += [{**r, "name": f"{r['name']}{SUPERVISED}", "supervised": True} for r in plain]
+    # the same agents under the safety supervisor (agents.supervisor, its default settings), where it
+    # can predict: on a compiled base (not on the MPC, a Python object)
+    rows += [{**r, "name": f"{r['name']}{SUPERVISED}", "supervised": True} for r in plain
+             if supervisable(r["runs"][0])]
     for r in plain:  # and under the guard (its default settings), without and with the supervisor
         if r["name"] in GUARDED_GROUPS:
             rows += [{**r, "name": f"{r['name']}{GUARDED}", "guarded": True},
@@ -140,6 +142,13 @@ def learned_rows() -> list[dict[str, Any]]:
             k = SCALED_GROUPS[r["name"]]
             rows.append({**r, "name": f"{r['name']}{scaled_suffix(k)}", "guarded": True, "scale": k})
     return rows
+
+
+def supervisable(run_dir: str) -> bool:
+    """Whether a run's agent can be scored under the safety supervisor: pure SAC, or a residual on
+    a compiled base (agents.controller.BASES), whose law the supervisor's prediction runs."""
+    cfg = json.loads((ROOT / run_dir / "config.json").read_text())
+    return cfg["channel"] == "none" or cfg["hyperparameters"].get("base_controller", "C1") in BASES
 
 
 def training_cost(run_dirs: list[str]) -> dict[str, Any]:

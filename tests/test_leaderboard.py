@@ -167,7 +167,8 @@ def test_a_supervised_row_is_its_runs_under_the_supervisor(tmp_path, monkeypatch
 
     names = [r["name"] for r in lb.standard_rows()]
     full = lb.learned_rows()
-    learned = [r["name"] for r in full if not r.get("supervised") and not r.get("guarded")]
+    learned = [r["name"] for r in full if not r.get("supervised") and not r.get("guarded")
+               and lb.supervisable(r["runs"][0])]
     assert learned and all(f"{n}{lb.SUPERVISED}" in names for n in learned)
     # each row's first seed: scoring a run under the supervisor is the same code for every seed
     # (jobs_for makes one job per run), and five seeds cost five times the episodes
@@ -230,7 +231,8 @@ def test_a_scaled_row_is_its_runs_guarded_at_k_times_their_action(tmp_path, monk
 
 def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_twins():
     """lb.BENCHMARKS is the one table of learned sources: each group of each committed summary is a
-    row with that benchmark as its spec and its runs, and has its supervised twin."""
+    row with that benchmark as its spec and its runs, and has its supervised twin where its base is
+    compiled (the supervisor predicts with the base's law; not on the MPC)."""
     rows = {r["name"]: r for r in lb.learned_rows()}
     expected = 0
     for bench in lb.BENCHMARKS:
@@ -238,6 +240,12 @@ def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_
             row = rows[group]
             assert row["spec"] == str(bench.relative_to(ROOT)) and len(row["runs"]) == len(runs)
             assert all((ROOT / d / "config.json").is_file() for d in row["runs"])
+            base = json.loads((ROOT / row["runs"][0] / "config.json").read_text())["hyperparameters"].get(
+                "base_controller", "C1")
+            if base == "MPC":
+                assert f"{group}{lb.SUPERVISED}" not in rows and not lb.supervisable(row["runs"][0])
+                expected += 1
+                continue
             assert rows[f"{group}{lb.SUPERVISED}"].get("supervised") is True
             expected += 2
             if group in lb.GUARDED_GROUPS:  # and its guarded twins, alone and inside the supervisor
