@@ -119,6 +119,34 @@ def test_a_run_without_its_selection_is_pending_not_scored(tmp_path):
         btl.validation_split(group)
 
 
+def test_a_group_on_the_mpc_is_judged_against_the_loop_through_a_loop_run(tmp_path):
+    """Per seed the agent over the loop is the agent over its base times the base over the loop (the
+    same draws: the loop's Az from the loop run's zero action); without a loop run, or with one
+    validated on other draws, it is refused."""
+    group = ROOT / "results" / "generalization-mpc-residual-150k" / "runs" / "SAC-residual-ref-on-MPC-150k"
+    loop_run = ROOT / "results" / "generalization-loop-activity" / "runs" / VARIANT / "seed0"
+    rec = btl.validation_split(group, loop_run)
+    loop = np.asarray(json.loads((loop_run / "selection.json").read_text())["zero_action"]["Az"])
+    for r in rec["per_seed"]:
+        sel = json.loads((group / f"seed{r['seed']}" / "selection.json").read_text())
+        agent = np.asarray(sel["candidates"][str(sel["chosen_step"])]["Az"])
+        mpc = np.asarray(sel["zero_action"]["Az"])
+        assert r["geo_vs_loop"] == pytest.approx(np.exp(np.mean(np.log(agent / loop))) - 1, rel=1e-12)
+        assert 1 + r["geo_vs_loop"] == pytest.approx((1 + r["geo_vs_base"]) * (1 + r["base_geo_vs_loop"]),
+                                                     rel=1e-12)
+        assert r["win_rate_vs_base"] == np.mean(agent < mpc)
+    assert "vs its base" in btl.validation_markdown([rec])
+    with pytest.raises(ValueError, match="not on the integral loop: give --loop-from"):
+        btl.validation_split(group)
+    other = tmp_path / "seed0"
+    other.mkdir()
+    (other / "config.json").write_bytes((loop_run / "config.json").read_bytes())
+    sel = json.loads((loop_run / "selection.json").read_text())
+    (other / "selection.json").write_text(json.dumps({**sel, "seeds": [s + 1 for s in sel["seeds"]]}))
+    with pytest.raises(ValueError, match="validated on other draws"):
+        btl.validation_split(group, other)
+
+
 def test_the_error_activity_study_regenerates_its_first_draws():
     committed = json.loads((OUT / "error_activity.json").read_text())
     r = error_activity.study(2)

@@ -26,7 +26,8 @@ runs' ``job_result.json`` (each seed's Az and bounds on each condition: the epis
 play, since the board's scores of a group it holds equal its benchmark's, tested): the way to judge a
 group whose models are no longer there. Its supervised row cannot be made this way.
 
-    python -m experiments.studies.beyond_the_loop --validation results/B/runs/GROUP [...] [--out FILE]
+    python -m experiments.studies.beyond_the_loop --validation results/B/runs/GROUP [...] [--loop-from RUN]
+        [--out FILE]
 
 reads instead, for each run of each group on the loop, the held-out validation draws that chose its
 checkpoint (``selection.json``: the chosen model's Az and the loop's, a = 0, on the same draws) and
@@ -36,7 +37,10 @@ win rate, and what an ideal gate would give (the nominal draws played by the loo
 the agent): the bound of any gate that only switches the residual off on the nominal plant; and
 each run's validation curve, every candidate checkpoint's geometric mean over the loop's. Runs
 without a ``selection.json`` yet (training, or stopped before their selection) are listed as
-pending and left out of the figures.
+pending and left out of the figures. A group on another base (the MPC) needs ``--loop-from RUN``, a
+run on the loop validated on the same draws, whose zero action gives the loop's Az there; its
+figures then add the agent against its own base (``geo_vs_base``, ``win_rate_vs_base``) and the
+base against the loop (``base_geo_vs_loop``).
 
 The study of ``docs/beyond-the-loop.md``.
 """
@@ -154,8 +158,11 @@ def _geo_ratio(az: list[float], loop: np.ndarray) -> float:
     return float(np.exp(np.log(np.asarray(az, dtype=float) / loop).mean()) - 1)
 
 
-def validation_split(group_dir: Path) -> dict[str, Any]:
-    """The validation figures of the module docstring for one group folder."""
+def validation_split(group_dir: Path, loop_run: Path | None = None) -> dict[str, Any]:
+    """The validation figures of the module docstring for one group folder. A group on another base
+    (the MPC) is compared with the loop on the same draws through ``loop_run``, a run on the loop whose
+    ``selection.json`` holds the loop's Az there (its zero action), and with its own base (its zero
+    action: ``geo_vs_base``)."""
     from agents.selection import CheckpointSelection, validation_scenarios
     from agents.training import RunConfig, read_selection
 
@@ -168,19 +175,25 @@ def validation_split(group_dir: Path) -> dict[str, Any]:
     for run in runs:
         rec = read_selection(run)
         config = RunConfig.read(run / "config.json")
-        if config.hyperparameters.integral_prior_gain == 0.0:
-            raise ValueError(f"run {str(run)!r} is not on the integral loop")
+        on_loop = config.hyperparameters.integral_prior_gain > 0.0
+        if not on_loop and loop_run is None:
+            raise ValueError(f"run {str(run)!r} is not on the integral loop: give --loop-from, a run on the "
+                             "loop whose validation draws are the same")
         if rec is None:  # still training, or stopped before its selection: counted, not scored
             pending.append(run.name)
             continue
         if nominal is None:
             rule = CheckpointSelection(draws=len(rec["seeds"]), seed0=rec["seeds"][0])
             nominal = np.array(["example3" in sc.name for sc in validation_scenarios(rec["family"], rule)])
-        loop = np.asarray(rec["zero_action"]["Az"], dtype=float)
+        base = np.asarray(rec["zero_action"]["Az"], dtype=float)
+        loop = base if on_loop else _loop_on_draws(loop_run, rec)
         agent = np.asarray(rec["candidates"][str(rec["chosen_step"])]["Az"], dtype=float)
         log_r = np.log(agent / loop)
         gated = np.where(nominal, 0.0, log_r)
-        per_seed.append({"seed": config.seed, "chosen_step": rec["chosen_step"],
+        own = {} if on_loop else {"geo_vs_base": float(np.exp(np.log(agent / base).mean()) - 1),
+                                  "base_geo_vs_loop": float(np.exp(np.log(base / loop).mean()) - 1),
+                                  "win_rate_vs_base": float(np.mean(agent < base))}
+        per_seed.append({"seed": config.seed, "chosen_step": rec["chosen_step"], **own,
                          "geo_vs_loop": float(np.exp(log_r.mean()) - 1),
                          "geo_vs_loop_nominal": float(np.exp(log_r[nominal].mean()) - 1),
                          "geo_vs_loop_mismatch": float(np.exp(log_r[~nominal].mean()) - 1),
@@ -198,6 +211,20 @@ def validation_split(group_dir: Path) -> dict[str, Any]:
             "mean": {k: float(np.mean([r[k] for r in per_seed])) for k in keys}}
 
 
+def _loop_on_draws(loop_run: Path, rec: dict[str, Any]) -> np.ndarray:
+    """The loop's Az on a selection record's draws: the zero action of ``loop_run``'s own record,
+    refused unless it is a run on the loop with the same family and draws."""
+    from agents.training import RunConfig, read_selection
+
+    other = read_selection(loop_run)
+    if other is None or RunConfig.read(loop_run / "config.json").hyperparameters.integral_prior_gain == 0.0:
+        raise ValueError(f"--loop-from {str(loop_run)!r} must be a run on the integral loop that has chosen "
+                         "its checkpoint (selection.json)")
+    if other["seeds"] != rec["seeds"] or other["family"] != rec["family"]:
+        raise ValueError(f"--loop-from {str(loop_run)!r} was validated on other draws than the group's")
+    return np.asarray(other["zero_action"]["Az"], dtype=float)
+
+
 def validation_markdown(results: list[dict[str, Any]]) -> str:
     lines = ["| group (seeds) | vs loop, geo mean | on the nominal draws | on the mismatched draws | "
              "win rate | ideal gate, geo mean | ideal gate, win rate at most |",
@@ -209,6 +236,13 @@ def validation_markdown(results: list[dict[str, Any]]) -> str:
                      f"{100 * m['geo_vs_loop_nominal']:+.1f} % | {100 * m['geo_vs_loop_mismatch']:+.1f} % | "
                      f"{m['win_rate_vs_loop']:.2f} | {100 * m['ideal_gate_geo_vs_loop']:+.1f} % | "
                      f"{m['ideal_gate_win_rate_bound']:.2f} |")
+    on_bases = [r for r in results if "geo_vs_base" in r["mean"]]
+    if on_bases:  # the groups on another base, against it
+        lines += ["", "| group | vs its base, geo mean | win rate vs its base | its base vs the loop, "
+                  "geo mean |", "|---|---|---|---|"]
+        lines += [f"| {Path(r['group']).name} | {100 * r['mean']['geo_vs_base']:+.1f} % | "
+                  f"{r['mean']['win_rate_vs_base']:.2f} | {100 * r['mean']['base_geo_vs_loop']:+.1f} % |"
+                  for r in on_bases]
     return "\n".join(lines)
 
 
@@ -219,13 +253,16 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--benchmark", nargs="+", type=Path, default=[],
                     help="generalisation benchmarks whose learned groups enter as rows (not on the board)")
     ap.add_argument("--validation", nargs="+", type=Path, default=None,
-                    help="learned groups' folders on the loop: their validation draws instead of the board")
+                    help="learned groups' folders: their validation draws instead of the board")
+    ap.add_argument("--loop-from", type=Path, default=None,
+                    help="with --validation: a run on the loop, the loop's Az on the same draws for a "
+                         "group on another base (the MPC)")
     # checked at parse time, before any work (agents.cli_args): a folder, or a path under a file, is refused
     ap.add_argument("--out", type=out_file_arg, default=None, help="the JSON file to write")
     a = ap.parse_args(argv)
     if a.validation is not None:
         try:
-            results = [validation_split(g) for g in a.validation]
+            results = [validation_split(g, a.loop_from) for g in a.validation]
         except (OSError, KeyError, ValueError, json.JSONDecodeError) as e:
             ap.error(str(e).splitlines()[0])
         print(validation_markdown(results))
