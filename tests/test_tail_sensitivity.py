@@ -29,6 +29,13 @@ def test_the_counts_of_failing_pairs_over_noise_seeds() -> None:
 
 
 @pytest.mark.costly(6)
+def test_a_group_on_the_mpc_names_its_base() -> None:
+    from experiments.studies import tail_sensitivity as study
+
+    runs = Path(__file__).resolve().parents[1] / "results" / "generalization-mpc-residual-150k" / "runs"
+    assert study.base_name(runs / "SAC-residual-ref-on-MPC-150k" / "seed0") == "MPC"
+
+
 def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
     """The first noise seed's agent episode (at half its action) is RunEvaluator(scale=0.5)'s on the
     draw's own seed; the second is another episode; the file holds what the call returns."""
@@ -49,6 +56,8 @@ def test_one_draw_replayed_under_two_noise_seeds(tmp_path) -> None:
     (m,) = RunEvaluator(group / "seed0", scale=0.5).evaluate(sc, [study.SEED0])
     assert az[0, 0, 0] == m["Az"]
     assert res["agent"]["pairs"] == 5 and res["loop"]["noise_seeds"] == 2
+    assert res["base"] == "C1-AW + integral loop"
+    assert "| C1-AW + integral loop (a = 0) |" in study.markdown(res)
     # a scripted row: C1-AW against itself is one row of draws that never fails, on the same episodes
     own = res["scripted"]["C1-AW"]
     assert own["Az"] == res["C1-AW_Az"] and own["pairs"] == 1 and own["expected_failing"] == 0.0

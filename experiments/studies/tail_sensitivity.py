@@ -9,7 +9,8 @@ noise: an agent's failures off its training plants are limit cycles that an epis
 This study measures it. Each draw of ``--family`` (seeds ``--seed0`` on; by default envelope-ood from
 50,000, the fresh draws of experiments.studies.guard_fresh_draws) is played ``--noise`` times, the
 measurement noise seeded s + NOISE_STRIDE j for j = 0 .. noise - 1 (j = 0 is that study's episode),
-by C1-AW, by the loop (each run's a = 0) and by each run's agent (under the reference-envelope guard
+by C1-AW, by the loop (each run's a = 0; for a group on the MPC, the MPC: ``base`` names it, and the
+figures keep the key ``loop``) and by each run's agent (under the reference-envelope guard
 with ``--guard``; its action times K with ``--scale``: agents.residual_scale), and by
 each ``--scripted`` controller (e.g. MPC: one row of draws, not of pairs). A controller's pair
 fails on noise seed j when its Az is more than 10 % above C1-AW's on the same noise seed.
@@ -85,9 +86,19 @@ def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMI
                         for sc, nss in zip(scenarios, noise_seeds)]])
         others[name] = {"Az": az[0].tolist(), **tail_figures(az / base[None])}
     return {"family": family, "draw_seeds": seeds, "noise_stride": NOISE_STRIDE, "guard": guard,
+            "base": base_name(run_dirs[0]),
             "scale": scale, "scripted": others, "runs": [str(d) for d in run_dirs],
             "C1-AW_Az": base.tolist(), "loop_Az": loop_az.tolist(), "agent_Az": agent_az.tolist(),
             "loop": tail_figures(loop_az / base[None]), "agent": tail_figures(agent_az / base[None])}
+
+
+def base_name(run_dir: Path) -> str:
+    """What a run's a = 0 plays (the rows ``loop`` of the figures): the integral loop on its base
+    controller, or the base alone (the MPC)."""
+    from agents.training import RunConfig
+
+    hp = RunConfig.read(Path(run_dir) / "config.json").hyperparameters
+    return f"{hp.base_controller} + integral loop" if hp.integral_prior_gain > 0.0 else hp.base_controller
 
 
 def markdown(res: dict[str, Any]) -> str:
@@ -97,7 +108,8 @@ def markdown(res: dict[str, Any]) -> str:
              f"{res.get('scale', 1.0):g}:", "",
              "| row | pairs > 1.1 x C1-AW, first noise seed | on at least one | on every one | expected | "
              "chance of none | worst ratio |", "|---|---|---|---|---|---|---|"]
-    for row, f in (("loop", res["loop"]), ("agent", res["agent"]), *res.get("scripted", {}).items()):
+    zero = f"{res.get('base', 'loop')} (a = 0)"
+    for row, f in ((zero, res["loop"]), ("agent", res["agent"]), *res.get("scripted", {}).items()):
         lines.append(f"| {row} | {f['failing_first_seed']} of {f['pairs']} | {f['failing_any_seed']} | "
                      f"{f['failing_every_seed']} | {f['expected_failing']:.2f} | "
                      f"{f['chance_none_failing']:.3f} | {f['worst_ratio']:.2f} |")
