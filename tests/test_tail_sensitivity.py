@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,24 @@ def test_the_counts_of_failing_pairs_over_noise_seeds() -> None:
 
 
 @pytest.mark.costly(6)
+def test_a_suite_condition_on_its_own_seed_is_the_benchmark_s_episode(tmp_path) -> None:
+    """--suite: noise seed j = 0 of a condition is the episode its benchmark scored (job_result.json),
+    for the agent and for C1-AW."""
+    from experiments.studies import tail_sensitivity as study
+
+    bench = Path(__file__).resolve().parents[1] / "results" / "generalization-loop-activity-300k"
+    group = bench / "runs" / "SAC-residual-ref-on-loop-activity-300k"
+    res = study.main(["--runs", str(group), "--suite", "envelope-ood-v0", "--draws", "1", "--noise", "2"])
+    summary = json.loads((bench / "summary.json").read_text())["suites"]["envelope-ood-v0"]["conditions"]
+    assert res["conditions"] == [summary[0]["id"]] and "family" not in res
+    for i in range(5):
+        scored = json.loads((group / f"seed{i}" / "job_result.json").read_text())["suites"]["envelope-ood-v0"]
+        assert res["agent_Az"][i][0][0] == scored[0]["Az"]
+    c1aw = json.loads((bench / "scripted" / "C1-AW.json").read_text())["suites"]["envelope-ood-v0"]
+    assert res["C1-AW_Az"][0][0] == c1aw[0]["Az"]
+    assert "conditions of envelope-ood-v0" in study.markdown(res)
+
+
 def test_a_group_on_the_mpc_names_its_base() -> None:
     from experiments.studies import tail_sensitivity as study
 

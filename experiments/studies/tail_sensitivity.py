@@ -1,7 +1,8 @@
 """How much chance decides the off-distribution tail: each fresh draw replayed under other noise seeds.
 
     python -m experiments.studies.tail_sensitivity --runs results/B/runs/GROUP [--draws 32]
-        [--family envelope-ood] [--seed0 50000] [--noise 4] [--guard] [--scale K] [--out FILE.json]
+        [--family envelope-ood] [--seed0 50000] [--noise 4] [--guard] [--scale K] [--scripted NAME]
+        [--suite envelope-ood-v0] [--out FILE.json]
 
 Issue 33's last goal counts the (seed, condition) pairs more than 10 % above C1-AW, each played once,
 with the condition's one noise seed. Whether a pair fails can turn on a perturbation far below the
@@ -21,7 +22,10 @@ evaluation counts), on at least one and on every one; the expected number of fai
 of each pair's share of failing noise seeds); and the chance that one evaluation of the draws sees
 no failing pair, were the pairs independent (the product of 1 - share). Prints a Markdown summary,
 with each draw where some pair fails; ``--out`` writes the figures and every episode's Az as JSON.
-A study of docs/beyond-the-loop.md.
+With ``--suite``, a frozen suite's first ``--draws`` conditions are replayed instead, each from its
+own seed (noise seed j = 0 is the suite's episode, the one its row on the board scores): whether
+a pair the board counts as failing fails by chance. This reads the suite after it was judged; no
+setting is chosen on it. A study of docs/beyond-the-loop.md.
 """
 
 from __future__ import annotations
@@ -36,7 +40,9 @@ import numpy as np
 from agents.cli_args import finish_study, fraction_arg, int_arg, out_file_arg, runs_arg
 from agents.controller import CONTROLLERS
 from agents.evaluation import RunEvaluator, evaluate_policy, scripted_result
+from agents.suite_evaluation import suite_conditions
 from hydro_env.families import FAMILY_NAMES, draw_scenario
+from hydro_env.suites import SUITES
 
 OOD_FAMILY = "envelope-ood"
 SEED0 = 50_000
@@ -60,9 +66,18 @@ def tail_figures(ratio: np.ndarray) -> dict[str, Any]:
 
 
 def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMILY, seed0: int = SEED0,
-                guard: bool = False, scale: float = 1.0, scripted: tuple[str, ...] = ()) -> dict[str, Any]:
-    seeds = [seed0 + i for i in range(n)]
-    scenarios = [draw_scenario(family, s) for s in seeds]
+                guard: bool = False, scale: float = 1.0, scripted: tuple[str, ...] = (),
+                suite: str | None = None) -> dict[str, Any]:
+    """The figures of the module docstring; with ``suite``, its first n conditions in place of family
+    draws, each seeded with its own seed (so noise seed j = 0 is the suite's episode)."""
+    conditions = None
+    if suite is None:
+        seeds = [seed0 + i for i in range(n)]
+        scenarios = [draw_scenario(family, s) for s in seeds]
+    else:
+        scenarios, records = suite_conditions(suite, n)
+        seeds = [int(c["seed"]) for c in records]
+        conditions = [c["id"] for c in records]
     noise_seeds = [[s + NOISE_STRIDE * j for j in range(noise)] for s in seeds]
     base = np.array([[scripted_result(BASE, sc, ns)["Az"] for ns in nss]
                      for sc, nss in zip(scenarios, noise_seeds)])
@@ -85,7 +100,8 @@ def sensitivity(run_dirs: list[Path], n: int, noise: int, family: str = OOD_FAMI
         az = np.array([[[scripted_result(name, sc, ns)["Az"] for ns in nss]
                         for sc, nss in zip(scenarios, noise_seeds)]])
         others[name] = {"Az": az[0].tolist(), **tail_figures(az / base[None])}
-    return {"family": family, "draw_seeds": seeds, "noise_stride": NOISE_STRIDE, "guard": guard,
+    where = {"family": family} if suite is None else {"suite": suite, "conditions": conditions}
+    return {**where, "draw_seeds": seeds, "noise_stride": NOISE_STRIDE, "guard": guard,
             "base": base_name(run_dirs[0]),
             "scale": scale, "scripted": others, "runs": [str(d) for d in run_dirs],
             "C1-AW_Az": base.tolist(), "loop_Az": loop_az.tolist(), "agent_Az": agent_az.tolist(),
@@ -102,8 +118,9 @@ def base_name(run_dir: Path) -> str:
 
 
 def markdown(res: dict[str, Any]) -> str:
-    lines = [f"{len(res['draw_seeds'])} draws of {res['family']} (seeds {res['draw_seeds'][0]}-"
-             f"{res['draw_seeds'][-1]}), {res['agent']['noise_seeds']} noise seeds each, "
+    where = (f"conditions of {res['suite']}" if "suite" in res else
+             f"draws of {res['family']} (seeds {res['draw_seeds'][0]}-{res['draw_seeds'][-1]})")
+    lines = [f"{len(res['draw_seeds'])} {where}, {res['agent']['noise_seeds']} noise seeds each, "
              f"{len(res['runs'])} runs{' (guarded)' if res['guard'] else ''}, the agent's action times "
              f"{res.get('scale', 1.0):g}:", "",
              "| row | pairs > 1.1 x C1-AW, first noise seed | on at least one | on every one | expected | "
@@ -121,9 +138,10 @@ def markdown(res: dict[str, Any]) -> str:
     agent = np.array(res["agent"]["failing_share"])
     lines += ["", "Draws where a pair fails on some noise seed (share of noise seeds failing: the loop; "
               "each run's agent):", "", "| draw seed | loop | agent, by run |", "|---|---|---|"]
-    for i, seed in enumerate(res["draw_seeds"]):
+    names = res.get("conditions") or res["draw_seeds"]  # a suite's draws by their condition ids
+    for i, name in enumerate(names):
         if loop[i] > 0.0 or agent[:, i].max() > 0.0:
-            lines.append(f"| {seed} | {loop[i]:.2f} | {', '.join(f'{x:.2f}' for x in agent[:, i])} |")
+            lines.append(f"| {name} | {loop[i]:.2f} | {', '.join(f'{x:.2f}' for x in agent[:, i])} |")
     return "\n".join(lines) + "\n"
 
 
@@ -139,10 +157,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--scale", type=fraction_arg, default=1.0, help="K in (0, 1]: the agent's action times K")
     ap.add_argument("--scripted", action="append", default=[], choices=CONTROLLERS, metavar="NAME",
                     help="also a scripted controller, e.g. MPC (repeatable): one row of draws")
+    ap.add_argument("--suite", default=None, choices=SUITES,
+                    help="a frozen suite's first --draws conditions instead of family draws")
     ap.add_argument("--out", type=out_file_arg, default=None)
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
-    res = sensitivity(a.runs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale, tuple(a.scripted))
+    res = sensitivity(a.runs, a.draws, a.noise, a.family, a.seed0, a.guard, a.scale, tuple(a.scripted),
+                      a.suite)
     return finish_study(res, markdown, a.out, t0)
 
 
