@@ -79,7 +79,8 @@ BENCHMARK = ROOT / "results" / "generalization"
 BENCHMARKS = (BENCHMARK, ROOT / "results" / "generalization-loop-activity",
               ROOT / "results" / "generalization-loop-activity-300k",
               ROOT / "results" / "generalization-broad-300k",
-              ROOT / "results" / "generalization-rate-penalty-300k")
+              ROOT / "results" / "generalization-rate-penalty-300k",
+              ROOT / "results" / "generalization-mpc-residual-150k")
 COMMITTED = ROOT / "results" / "leaderboard" / "leaderboard.json"
 RANK_ON = "iqm_Az"
 INTERVAL_STATS = {"median_Az": "median", "iqm_Az": "iqm", "mean_Az": "mean", "cvar10_Az": "cvar10"}
@@ -87,9 +88,10 @@ SCRIPTED_KINDS = ("scripted", "loop")  # deployable rows that need no training
 SCHEMA = 1
 SUPERVISED = " (supervised)"  # the suffix of a learned row run under the safety supervisor
 # the learned groups that also enter under the reference-envelope guard (agents.reference_guard), alone
-# and inside the supervisor: a deployment option of the residual on the loop, scored for the two designs
-# of record in turn (docs/beyond-the-loop.md); any run scores so with evaluate(..., guard=True)
-GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k", "SAC-residual-ref-on-loop-rate-penalty-300k")
+# and inside the supervisor (where its base is compiled): a deployment option of a residual, scored for the
+# designs of record in turn (docs/beyond-the-loop.md); any run scores so with evaluate(..., guard=True)
+GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k", "SAC-residual-ref-on-loop-rate-penalty-300k",
+                  "SAC-residual-ref-on-MPC-150k")
 GUARDED = " (guarded)"
 GUARDED_SUPERVISED = " (guarded and supervised)"  # no comma: --only splits at commas
 # learned groups that also enter guarded at a fraction K of their authority (agents.residual_scale): K
@@ -136,8 +138,10 @@ def learned_rows() -> list[dict[str, Any]]:
              if supervisable(r["runs"][0])]
     for r in plain:  # and under the guard (its default settings), without and with the supervisor
         if r["name"] in GUARDED_GROUPS:
-            rows += [{**r, "name": f"{r['name']}{GUARDED}", "guarded": True},
-                     {**r, "name": f"{r['name']}{GUARDED_SUPERVISED}", "guarded": True, "supervised": True}]
+            rows.append({**r, "name": f"{r['name']}{GUARDED}", "guarded": True})
+            if supervisable(r["runs"][0]):
+                rows.append({**r, "name": f"{r['name']}{GUARDED_SUPERVISED}", "guarded": True,
+                             "supervised": True})
         if r["name"] in SCALED_GROUPS:
             k = SCALED_GROUPS[r["name"]]
             rows.append({**r, "name": f"{r['name']}{scaled_suffix(k)}", "guarded": True, "scale": k})

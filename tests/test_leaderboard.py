@@ -242,9 +242,13 @@ def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_
             assert all((ROOT / d / "config.json").is_file() for d in row["runs"])
             base = json.loads((ROOT / row["runs"][0] / "config.json").read_text())["hyperparameters"].get(
                 "base_controller", "C1")
-            if base == "MPC":
-                assert f"{group}{lb.SUPERVISED}" not in rows and not lb.supervisable(row["runs"][0])
+            if base == "MPC":  # no supervised twin, guarded or not
+                assert not lb.supervisable(row["runs"][0])
+                assert f"{group}{lb.SUPERVISED}" not in rows and f"{group}{lb.GUARDED_SUPERVISED}" not in rows
                 expected += 1
+                if group in lb.GUARDED_GROUPS:
+                    assert rows[f"{group}{lb.GUARDED}"]["runs"] == row["runs"]
+                    expected += 1
                 continue
             assert rows[f"{group}{lb.SUPERVISED}"].get("supervised") is True
             expected += 2
