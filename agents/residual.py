@@ -26,8 +26,8 @@ kernel; where the residual changed its command, the MPC's estimator is told the 
 runs the base's compiled law elsewhere refuses the MPC: the reward baseline ``"base"``'s shadow plant
 and the safety supervisor's prediction.
 
-a = 0 gives C1 exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0); so for every base. On an env that draws
-its scenario from a family, the base controller is rebuilt at every reset for the draw's nominal
+a = 0 gives the base exactly, bit for bit (voltage: u_C1 + 0; reference: d stays 0). On an env that
+draws its scenario from a family, the base controller is rebuilt at every reset for the draw's nominal
 plant. The observation is the environment's (see hydro_env.observation; its layout, "full" or
 "deployable", is the wrapped env's) plus four features: symlog(u_C1 / s) (the base action),
 the previous agent action, d / D and the correction rate dd / (D w_f) (:data:`EXTRA_FIELDS`). With
