@@ -101,6 +101,7 @@ from agents.controller import KIND_C1, KIND_OBJECT, ScriptedController, controll
 from agents.controller import RESIDUAL_BASES as RESIDUAL_BASES  # re-exported: every residual agent's base
 from agents.integral_action import ERROR_MEAN_FIELD as ERROR_MEAN_FIELD  # re-exported
 from agents.integral_action import integral_action
+from agents.mpc import MPCController
 from hydro_env.core import O_ERROR, O_REWARD, EpisodeSpec, KernelModel, SimArrays, control_step, step_sim
 from hydro_env.env import HydroServoEnv, action_value
 from hydro_env.jit import njit
@@ -179,7 +180,7 @@ class ResidualEnv(gym.Wrapper):
         self.hold = int(round(ratio))
         self.agent_period = self.hold * dt
         self.base_controller = check_choice("base_controller", base_controller, RESIDUAL_BASES)
-        self.c1: ScriptedController = make_controller(self.base_controller, sc)
+        self.c1: ScriptedController | MPCController = make_controller(self.base_controller, sc)
         # a base that is a Python object (the MPC) runs in python_block, the compiled laws in
         # residual_block; the same periods either way
         self.object_base = self.c1.kind == KIND_OBJECT
