@@ -30,7 +30,7 @@ from agents.c1 import (
     c5_params,
 )
 from agents.c2 import N_C2_STATE, C2Params, c2_step
-from agents.mpc import N_MPC_STATE, MPCController, MPCParams, mpc_params, oracle_params
+from agents.mpc import N_MPC_STATE, MPCController, MPCParams, adaptive_params, mpc_params, oracle_params
 from agents.pid import N_PID_STATE, PIDParams, pid_step
 from hydro_env.jit import njit
 from hydro_env.measurement import N_MEAS, measurement_finite
@@ -104,15 +104,23 @@ def _input_limit(sc: Scenario) -> dict[str, Any]:
 
 def _mpc(name: str, sc: Scenario, cfg: MPCParams) -> MPCController:
     """The MPC on the nominal plant without friction and with its own valve lag setting (the
-    scenario's fidelity options are not told), C1-AW as the fallback."""
-    model = sc.plant.replace(valve_bandwidth_hz=cfg.valve_bandwidth_hz, coulomb_force=0.0, stribeck_force=0.0,
-                             viscous_friction=0.0)
-    return MPCController(name, KIND_OBJECT, cfg, model.to_array(), sc.disturbance.to_array(), False,
-                         sc.control_period, sc.plant.to_array(), make_controller("C1-AW", sc))
+    scenario's fidelity options are not told), C1-AW as the fallback; with ``valve_bank_hz``, one
+    such model per member of the bank."""
+    def model(valve_hz: float) -> np.ndarray:
+        return sc.plant.replace(valve_bandwidth_hz=valve_hz, coulomb_force=0.0, stribeck_force=0.0,
+                                viscous_friction=0.0).to_array()
+
+    bank = np.stack([model(f) for f in cfg.valve_bank_hz]) if cfg.valve_bank_hz else None
+    return MPCController(name, KIND_OBJECT, cfg, model(cfg.valve_bandwidth_hz), sc.disturbance.to_array(),
+                         False, sc.control_period, sc.plant.to_array(), make_controller("C1-AW", sc),
+                         bank=bank)
 
 
 def _mpc_oracle(name: str, sc: Scenario, cfg: MPCParams) -> MPCController:
     """The MPC told the condition's true plant and disturbance signals: a reference, not deployable."""
+    if cfg.valve_bank_hz:
+        raise ValueError(f"valve_bank_hz = {cfg.valve_bank_hz} for {name}: the oracle is told the valve; "
+                         "allowed: ()")
     return MPCController(name, KIND_OBJECT, cfg, sc.true_plant.to_array(), sc.disturbance.to_array(), True,
                          sc.control_period, sc.plant.to_array(), make_controller("C1-AW", sc), oracle=True)
 
@@ -127,15 +135,16 @@ REGISTRY: dict[str, ControllerEntry] = {
     "zero": ControllerEntry(KIND_ZERO, None, None, 1),
     "C1-AW": ControllerEntry(KIND_C1, C1Params, c1_aw_params, N_C1_STATE, _saturation_gains),
     "MPC": ControllerEntry(KIND_OBJECT, MPCParams, mpc_params, N_MPC_STATE, _input_limit, _mpc),
+    "MPC-adaptive": ControllerEntry(KIND_OBJECT, MPCParams, adaptive_params, N_MPC_STATE, _input_limit, _mpc),
     "MPC-oracle": ControllerEntry(KIND_OBJECT, MPCParams, oracle_params, N_MPC_STATE, _input_limit,
                                   _mpc_oracle),
 }
 CONTROLLERS = tuple(REGISTRY)
 # the base controllers a residual agent or ILC builds on (both run the C1 kernel, KIND_C1)
 BASES = ("C1", "C1-AW")
-# the base controllers a residual agent builds on: the compiled ones, and the MPC (a Python object,
+# the base controllers a residual agent builds on: the compiled ones, and the MPCs (Python objects,
 # called once per period by agents.residual.python_block and told the command the plant received)
-RESIDUAL_BASES = (*BASES, "MPC")
+RESIDUAL_BASES = (*BASES, "MPC", "MPC-adaptive")
 
 
 class ScriptedController:

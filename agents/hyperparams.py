@@ -253,7 +253,7 @@ class ResidualSACConfig(SACConfig):
     actor_delay: int = 2_000
     warmup_noise: float = 0.1
     voltage_authority_factor: float = 1.0
-    base_controller: str = "C1"          # agents.residual.RESIDUAL_BASES: "C1", "C1-AW" or "MPC"
+    base_controller: str = "C1"          # agents.controller.RESIDUAL_BASES: C1, C1-AW, MPC, MPC-adaptive
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -62,9 +62,10 @@ NX = 5   # model state: y, v, P1, P2, uv
 ND = 3   # disturbance states: dF [N], dq1, dq2 [m^3/s]
 NZ = NX + ND
 SOLVERS = ("dual-cd",)
-# MPCController.state: the estimate z, the last command, the last QP's sweeps and status
-S_Z, S_ULAST, S_SWEEPS, S_STATUS = 0, NZ, NZ + 1, NZ + 2
-N_MPC_STATE = NZ + 3
+# MPCController.state: the estimate z, the last command, the last QP's sweeps and status, and the
+# valve bandwidth [Hz] of the model the QP used (fixed, or the bank's chosen member)
+S_Z, S_ULAST, S_SWEEPS, S_STATUS, S_VALVE = 0, NZ, NZ + 1, NZ + 2, NZ + 3
+N_MPC_STATE = NZ + 4
 # solve status
 ST_OK, ST_MAX_ITER, ST_NONFINITE = 0, 1, 2
 # scales of the estimator's state (its covariance is kept in these units) and finite-difference steps
@@ -89,7 +90,16 @@ class MPCParams:
     w_*: its process noise per period (state: y, v, P, the valve command [V]; disturbances: force,
     flow);
     valve_bandwidth_hz: the first-order valve lag of the nominal model [Hz] (0: an ideal valve; the
-    oracle ignores it and is told the condition's).
+    oracle ignores it and is told the condition's);
+    valve_bank_hz: empty for one model; else a bank of models that differ only in their valve
+    bandwidth [Hz] (0: ideal), one EKF each on the same measurements, the QP on the member whose
+    open-loop predictions over windows of ``bank_window_s`` [s] fit the measurements best (a
+    multiple-model adaptive controller scored by prediction error); it must hold
+    valve_bandwidth_hz, the member an episode starts on;
+    bank_memory_s: the time constant [s] of the exponentially forgotten mean of the log prediction
+    errors;
+    bank_switch_ratio: the QP moves to another member when that mean puts its prediction error
+    (geometrically) below this fraction of the chosen member's.
     """
 
     horizon: int = 20
@@ -118,6 +128,10 @@ class MPCParams:
     w_flow: float = 1e-8
     w_valve: float = 1e-3
     valve_bandwidth_hz: float = 60.0
+    valve_bank_hz: tuple[float, ...] = ()
+    bank_window_s: float = 0.02
+    bank_memory_s: float = 0.5
+    bank_switch_ratio: float = 0.5
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -137,6 +151,17 @@ class MPCParams:
         check_range("max_sweeps", self.max_sweeps, 1, 100_000)
         if self.valve_bandwidth_hz != 0.0:
             check_range("valve_bandwidth_hz", self.valve_bandwidth_hz, 0.5, 5000.0)
+        for f in self.valve_bank_hz:
+            if f != 0.0:
+                check_range("valve_bank_hz member", f, 0.5, 5000.0)
+        if len(set(self.valve_bank_hz)) != len(self.valve_bank_hz):
+            raise ValueError(f"valve_bank_hz = {self.valve_bank_hz} repeats a member; members must differ")
+        if self.valve_bank_hz and self.valve_bandwidth_hz not in self.valve_bank_hz:
+            raise ValueError(f"valve_bandwidth_hz = {self.valve_bandwidth_hz} is not in valve_bank_hz = "
+                             f"{self.valve_bank_hz}: the bank must hold the member an episode starts on")
+        check_range("bank_window_s", self.bank_window_s, 1e-3, 1.0)
+        check_range("bank_memory_s", self.bank_memory_s, self.bank_window_s, 100.0)
+        check_range("bank_switch_ratio", self.bank_switch_ratio, 0.0, 1.0, low_open=True)
 
     def to_array(self) -> np.ndarray:
         n_sub = max(1, math.ceil(self.interval / self.substep - 1e-9))
@@ -433,6 +458,88 @@ def mpc_solve(z, u_last, meas, k, p, dist, use_dist, useq, nu):
 
 
 @njit
+def _finite(a):
+    for x in a.flat:
+        if not math.isfinite(x):
+            return False
+    return True
+
+
+@njit
+def window_error(snap, wu, t0, dt, n_sub, p, dist, use_dist, meas, sig):
+    """The squared error, over the sensor noise, of the model p's open-loop prediction of
+    meas[y, v, P1, P2] from the estimate ``snap`` taken at t0, under the commands wu applied since
+    (one per period dt); the disturbance estimates are held."""
+    x = snap[:NX].copy()
+    off = snap[NX:].copy()
+    out = np.empty(NX)
+    for j in range(wu.shape[0]):
+        model_step(x, wu[j], t0 + j * dt, dt, n_sub, p, dist, use_dist, off, out)
+        x[:] = out
+        if p[P_VALVE_HZ] <= 0.0:
+            x[4] = wu[j]
+    return (((meas[M_Y] - x[0]) / sig[0]) ** 2 + ((meas[M_V] - x[1]) / sig[1]) ** 2
+            + ((meas[M_P1] - x[2]) / sig[2]) ** 2 + ((meas[M_P2] - x[3]) / sig[2]) ** 2)
+
+
+@njit
+def bank_period(meas, zs, covs, snaps, wu, wt, scores, chosen, first, u_last, dt, k, models, dist,
+                use_dist, sig, wq, useq, nu, forget, log_ratio):
+    """The model bank's period. Every member's EKF (models[i], its own zs[i], covs[i]) steps on the
+    same measurement and command. Over windows of len(wu) periods each member also predicts the
+    measurement open loop from its estimate at the window's start (snaps[i], taken at wt[0]; wt[1]
+    counts the commands recorded in wu): its score is the exponentially forgotten mean (weight
+    ``forget`` on the past) of the log of that prediction's squared error (:func:`window_error`).
+    A window's prediction spans tens of milliseconds, the band the MPC's horizon acts in; a one-step
+    innovation favours slow valve models on fast valves (docs/mpc.md). The QP runs on the member
+    ``chosen``, which moves to the best-scoring one when that one's score is lower by more than
+    ``log_ratio``. Returns (u, sweeps, status, chosen). A member whose estimate diverges restarts
+    from the measurement, scored as the worst member; the chosen one's divergence is ST_NONFINITE."""
+    n_sub_kf = max(1, int(math.ceil(dt / (k[K_T] / k[K_NSUB]) - 1e-9)))
+    m = zs.shape[0]
+    if first:
+        for i in range(m):
+            kf_init(meas, zs[i], covs[i], sig)
+        scores[:] = 0.0
+        wt[1] = 0.0
+    else:
+        wu[int(wt[1])] = u_last
+        wt[1] += 1.0
+        for i in range(m):
+            if _finite(zs[i]) and _finite(covs[i]):  # a diverged member is restarted below
+                kf_step(meas, zs[i], covs[i], u_last, meas[M_T] - dt, dt, models[i], dist, use_dist, sig,
+                        wq, n_sub_kf)
+        if int(wt[1]) == wu.shape[0]:
+            for i in range(m):
+                err = window_error(snaps[i], wu, wt[0], dt, n_sub_kf, models[i], dist, use_dist, meas, sig)
+                scores[i] = forget * scores[i] + (1.0 - forget) * math.log(err + 1e-12)
+            wt[1] = 0.0
+    healthy = np.empty(m, dtype=np.bool_)
+    worst = -math.inf
+    for i in range(m):
+        healthy[i] = math.isfinite(scores[i]) and _finite(zs[i]) and _finite(covs[i])
+        if healthy[i]:
+            worst = max(worst, scores[i])
+    for i in range(m):
+        if i != chosen and not healthy[i]:
+            kf_init(meas, zs[i], covs[i], sig)
+            scores[i] = worst if math.isfinite(worst) else 0.0
+    if wt[1] == 0.0:  # a window starts: every member's corrected estimate is its next prediction's start
+        snaps[:, :] = zs
+        wt[0] = meas[M_T]
+    best = chosen
+    for i in range(m):
+        if scores[i] < scores[best]:
+            best = i
+    if scores[best] < scores[chosen] - log_ratio:
+        chosen = best
+    if not (_finite(zs[chosen]) and _finite(covs[chosen])):
+        return math.nan, 0, ST_NONFINITE, chosen
+    u, sweeps, status = mpc_solve(zs[chosen], u_last, meas, k, models[chosen], dist, use_dist, useq, nu)
+    return u, sweeps, status, chosen
+
+
+@njit
 def mpc_period(meas, z, cov, first, u_last, dt, k, p, dist, use_dist, sig, wq, useq, nu):
     """The estimator, then the real-time iteration: (u, sweeps, status)."""
     n_sub_kf = max(1, int(math.ceil(dt / (k[K_T] / k[K_NSUB]) - 1e-9)))
@@ -460,13 +567,17 @@ class MPCController:
     ``controller(meas) -> u`` once per control period. ``state`` holds the estimate and the last
     QP's figures (layout S_*); ``stats()`` the episode's solve times, sweeps and fallbacks.
 
+    ``bank`` (one row of model parameters per member of ``cfg.valve_bank_hz``, in its order) makes it
+    the multiple-model MPC (:func:`bank_period`); ``bank_members`` then counts the periods each
+    member drove the QP.
+
     A non-finite measurement channel (a sensor dropout) is replaced by its last finite value, counted
     in ``held_periods``; with no finite value yet the command is 0 V and every state is held, as for
     the compiled model-based laws (agents.controller.controller_step)."""
 
     def __init__(self, name: str, kind: int, cfg: MPCParams, model: np.ndarray, dist: np.ndarray,
                  use_dist: bool, dt: float, nominal: np.ndarray, fallback: Any,
-                 oracle: bool = False) -> None:
+                 oracle: bool = False, bank: np.ndarray | None = None) -> None:
         self.name, self.kind, self.config = name, kind, cfg
         self.oracle = oracle
         self.model = np.ascontiguousarray(model, dtype=np.float64)
@@ -483,7 +594,20 @@ class MPCController:
         self.cov = np.zeros((NZ, NZ))
         self.useq = np.zeros(cfg.horizon)
         self.nu = np.zeros(2 * cfg.horizon)
-        self.solver = mpc_period  # replaced in tests to make the solver fail
+        self.bank = None if bank is None else np.ascontiguousarray(bank, dtype=np.float64)
+        if self.bank is not None:
+            if self.bank.shape != (len(cfg.valve_bank_hz), self.model.shape[0]):
+                raise ValueError(f"bank of shape {self.bank.shape}: one row of {self.model.shape[0]} model "
+                                 f"parameters per member of valve_bank_hz = {cfg.valve_bank_hz} needed")
+            m = self.bank.shape[0]
+            self.zs, self.covs, self.snaps = np.zeros((m, NZ)), np.zeros((m, NZ, NZ)), np.zeros((m, NZ))
+            self.scores, self.window_t = np.zeros(m), np.zeros(2)
+            n_window = max(1, round(cfg.bank_window_s / dt))
+            self.window_u = np.zeros(n_window)
+            self.forget = math.exp(-n_window * dt / cfg.bank_memory_s)
+            self.log_ratio = -math.log(cfg.bank_switch_ratio)
+        # replaced in tests to make the solver fail
+        self.solver = mpc_period if self.bank is None else self._bank_solver
         self.reset()
 
     def reset(self) -> None:
@@ -500,6 +624,38 @@ class MPCController:
         self.sweeps: list[int] = []
         self.fallbacks = 0
         self.not_converged = 0
+        self.state[S_VALVE] = self.config.valve_bandwidth_hz
+        if self.bank is not None:
+            for a in (self.zs, self.covs, self.snaps, self.scores, self.window_t, self.window_u):
+                a[...] = 0.0
+            self.chosen = self.config.valve_bank_hz.index(self.config.valve_bandwidth_hz)
+            self.bank_members = np.zeros(self.bank.shape[0], dtype=np.int64)
+
+    def _bank_solver(self, meas, z, cov, first, u_last, dt, k, p, dist, use_dist, sig, wq, useq, nu):
+        """mpc_period's seam for the bank: z and cov become the chosen member's."""
+        u, sweeps, status, self.chosen = bank_period(
+            meas, self.zs, self.covs, self.snaps, self.window_u, self.window_t, self.scores, self.chosen,
+            first, u_last, dt, k, self.bank, dist, use_dist, sig, wq, useq, nu, self.forget, self.log_ratio)
+        z[:], cov[:, :] = self.zs[self.chosen], self.covs[self.chosen]
+        self.bank_members[self.chosen] += 1
+        self.state[S_VALVE] = self.config.valve_bank_hz[self.chosen]
+        return u, sweeps, status
+
+    def _snapshot(self) -> tuple[np.ndarray, ...]:
+        z = self.state[S_Z:S_Z + NZ]
+        bank = () if self.bank is None else tuple(a.copy() for a in self._bank_arrays())
+        return (z.copy(), self.cov.copy(), self.useq.copy(), self.nu.copy(), *bank)
+
+    def _restore(self, saved: tuple[np.ndarray, ...]) -> None:
+        z = self.state[S_Z:S_Z + NZ]
+        z[:], self.cov[:, :], self.useq[:], self.nu[:] = saved[:4]
+        for a, b in zip(self._bank_arrays(), saved[4:]):
+            a[...] = b
+
+    def _bank_arrays(self) -> tuple[np.ndarray, ...]:
+        if self.bank is None:
+            return ()
+        return (self.zs, self.covs, self.snaps, self.scores, self.window_t, self.window_u)
 
     def __call__(self, meas: np.ndarray) -> float:
         u_fb = self.fallback(meas)
@@ -513,7 +669,7 @@ class MPCController:
             self.held_periods += 1
             meas = self.held.copy()
         z = self.state[S_Z:S_Z + NZ]
-        saved = (z.copy(), self.cov.copy(), self.useq.copy(), self.nu.copy())
+        saved = self._snapshot()
         t0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         u, sweeps, status = self.solver(meas, z, self.cov, self._first, self.state[S_ULAST], self.dt,
                                         self.params, self.model, self.dist, self.use_dist, self.sig,
@@ -526,7 +682,7 @@ class MPCController:
             self.fallbacks += 1
             u = min(max(float(u_fb), -umax), umax) if math.isfinite(u_fb) else 0.0
             if not np.all(np.isfinite(z)):  # a diverged estimate restarts from the next measurement
-                z[:], self.cov[:, :], self.useq[:], self.nu[:] = saved
+                self._restore(saved)
                 self._first = True
             else:
                 self.useq[:] = u
@@ -558,7 +714,10 @@ class MPCController:
                 **_percentiles(self.solve_cpu_ns, "solve_cpu_ms"),
                 "sweeps_mean": float(sw.mean()) if sw.size else math.nan,
                 "sweeps_max": float(sw.max()) if sw.size else math.nan,
-                "fallbacks": self.fallbacks, "not_converged": self.not_converged}
+                "fallbacks": self.fallbacks, "not_converged": self.not_converged,
+                **({} if self.bank is None else {
+                    f"bank_share_{f:g}hz": float(c) / max(1, len(self.solve_ns))
+                    for f, c in zip(self.config.valve_bank_hz, self.bank_members)})}
 
     def __repr__(self) -> str:
         return f"MPCController({self.name!r})"
@@ -566,6 +725,17 @@ class MPCController:
 
 def mpc_params(**kw: Any) -> MPCParams:
     return MPCParams(**kw)
+
+
+# the bank of MPC-adaptive: log-spaced from the families' slowest valve (20 Hz) to 120 Hz, the fastest
+# that the 2 ms RK4 step integrates accurately; an ideal-valve member is left out: it chattered at the
+# saturation after a far start and left the bounds there (docs/mpc.md)
+ADAPTIVE_BANK_HZ = (120.0, 60.0, 40.0, 30.0, 20.0)
+
+
+def adaptive_params(**kw: Any) -> MPCParams:
+    """MPC-adaptive: the MPC with a bank of valve models (ADAPTIVE_BANK_HZ), starting on 60 Hz."""
+    return MPCParams(**{"valve_bank_hz": ADAPTIVE_BANK_HZ, **kw})
 
 
 def oracle_params(**kw: Any) -> MPCParams:

@@ -21,6 +21,14 @@ while written.
 instead runs the MPC's design battery (:data:`SENSITIVITY_CASES`, 3 s each, seed 1, Az over 1.5-3 s)
 for the default settings and the variants of :data:`SENSITIVITY_VARIANTS` (the valve model's
 bandwidth, the velocity weight) and writes ``OUT/sensitivity.json`` and ``OUT/sensitivity.md``.
+
+    python -m experiments.mpc_suites --draws --out results/mpc
+
+instead runs MPC-adaptive's design check: the controllers and bank variants of :data:`DRAW_VARIANTS`
+on fresh draws (seeds 50000-50031, not the suites') of the training family, the broad one and the
+ood one (:data:`DRAW_FAMILIES`), one episode each seeded with its draw's seed, and writes
+``OUT/bank_design.json`` and ``OUT/bank_design.md`` (per family and variant: the median Az, the
+geometric mean against the MPC, the worst ratio to C1-AW, conditions over 1.1 x C1-AW, failures).
 """
 
 from __future__ import annotations
@@ -41,6 +49,7 @@ from agents.job_backend import Backend, add_backend_arguments, backend_from_args
 from agents.output_folder import OutputFolderError, Owner, check_folder, claim_folder
 from agents.rollout import L_E, L_T, L_U, rollout
 from hydro_env.atomic import atomic_write_json, atomic_write_text
+from hydro_env.families import draw_scenario
 from hydro_env.scenarios import make_scenario
 from hydro_env.suites import SUITES, load, load_data
 
@@ -56,7 +65,73 @@ SENSITIVITY_CASES: tuple[tuple[str, dict[str, float]], ...] = (
 SENSITIVITY_VARIANTS: tuple[tuple[str, dict[str, Any]], ...] = (
     ("MPC", {}), ("MPC", {"valve_bandwidth_hz": 0.0}), ("MPC", {"valve_bandwidth_hz": 40.0}),
     ("MPC", {"valve_bandwidth_hz": 80.0}), ("MPC", {"q_v": 0.0}), ("MPC", {"q_v": 0.1}),
-    ("MPC", {"valve_bandwidth_hz": 0.0, "q_v": 0.0}), ("MPC-oracle", {}))
+    ("MPC", {"valve_bandwidth_hz": 0.0, "q_v": 0.0}), ("MPC-adaptive", {}), ("MPC-oracle", {}))
+
+
+# MPC-adaptive's design check: fresh draws of the training, broad and ood families; the bank of
+# record against the rejected variants (an ideal-valve member; a finer bank)
+DRAW_FAMILIES = ("envelope-random", "envelope-broad", "envelope-ood")
+DRAW_SEEDS = tuple(range(50_000, 50_032))
+DRAW_VARIANTS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("C1-AW", {}), ("MPC", {}), ("MPC-adaptive", {}),
+    ("MPC-adaptive", {"valve_bank_hz": (0.0, 120.0, 60.0, 40.0, 30.0, 20.0)}),
+    ("MPC-adaptive", {"valve_bank_hz": (120.0, 80.0, 60.0, 45.0, 35.0, 27.0, 20.0)}))
+
+
+def draw_job(job: dict[str, Any]) -> dict[str, Any]:
+    """One draw: job = {"controller", "settings", "family", "seed"}."""
+    sc = draw_scenario(job["family"], job["seed"])
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in job["settings"].items()}
+    tr = rollout(make_controller(job["controller"], sc, **kw), sc, seed=job["seed"])
+    n = tr.n_steps
+    t, e, u = tr.log[1:n + 1, L_T], tr.log[1:n + 1, L_E], tr.log[:n, L_U]
+    res = suite_result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
+    return {**res, "valve_bandwidth_hz": sc.true_plant.valve_bandwidth_hz, **(tr.stats or {})}
+
+
+def _variant_name(c: str, kw: dict[str, Any]) -> str:
+    return f"{c} {kw}" if kw else c
+
+
+def bank_design(out: Path, backend: Backend) -> None:
+    jobs = [{"controller": c, "settings": kw, "family": f, "seed": s}
+            for f in DRAW_FAMILIES for s in DRAW_SEEDS for c, kw in DRAW_VARIANTS]
+    t0 = time.perf_counter()
+    results = run_jobs(draw_job, jobs, backend)
+    wall = time.perf_counter() - t0
+    rows = [{**j, **r} for j, r in zip(jobs, results)]
+    table: dict[str, dict[str, dict[str, float]]] = {}
+    for f in DRAW_FAMILIES:
+        def az(c: str, kw: dict[str, Any], fam: str = f) -> np.ndarray:
+            return np.array([r["Az"] for r in rows if r["family"] == fam and r["controller"] == c
+                             and r["settings"] == kw])
+        ref, mpc = az("C1-AW", {}), az("MPC", {})
+        table[f] = {}
+        for c, kw in DRAW_VARIANTS:
+            a = az(c, kw)
+            fails = [r["failed"] for r in rows
+                     if r["family"] == f and r["controller"] == c and r["settings"] == kw]
+            table[f][_variant_name(c, kw)] = {
+                "median_Az": float(np.median(a)), "geo_vs_mpc": float(np.exp(np.mean(np.log(a / mpc)))),
+                "worst_vs_mpc": float((a / mpc).max()), "worst_vs_c1_aw": float((a / ref).max()),
+                "over_1.1_c1_aw": int((a > 1.1 * ref).sum()), "failed": int(sum(fails))}
+    atomic_write_json(out / "bank_design.json", {"wall_s": wall, "seeds": list(DRAW_SEEDS), "table": table,
+                                                 "rows": rows})
+    lines = ["# MPC-adaptive's design check", "",
+             f"`python -m experiments.mpc_suites --draws --out results/mpc`: fresh draws {DRAW_SEEDS[0]}-"
+             f"{DRAW_SEEDS[-1]} of each family, one 10 s episode each seeded with its draw's seed; "
+             f"{wall:.0f} s.",
+             "Geometric mean and worst of Az over the MPC's; worst over C1-AW's; draws above 1.1 x C1-AW; "
+             "failed episodes.", "",
+             "| family | controller, settings | median Az (m) | geo / MPC | worst / MPC | worst / C1-AW | "
+             "> 1.1 x C1-AW | failed |", "|---|---|---|---|---|---|---|---|"]
+    for f, t in table.items():
+        for name, v in t.items():
+            lines.append(f"| {f} | {name} | {v['median_Az']:.3g} | {v['geo_vs_mpc']:.3f} | "
+                         f"{v['worst_vs_mpc']:.2f} | {v['worst_vs_c1_aw']:.2f} | {v['over_1.1_c1_aw']} | "
+                         f"{v['failed']} |")
+    atomic_write_text(out / "bank_design.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def episode_job(job: dict[str, Any]) -> dict[str, Any]:
@@ -188,7 +263,8 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
 
 
 JOB = "mpc_suites"
-ENTRIES = ("summary.json", "summary.md", "sensitivity.json", "sensitivity.md", "episodes")
+ENTRIES = ("summary.json", "summary.md", "sensitivity.json", "sensitivity.md", "bank_design.json",
+           "bank_design.md", "episodes")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -201,6 +277,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default=None, help="per-episode results (default OUT/episodes)")
     ap.add_argument("--overwrite", action="store_true", help="delete another job's output in --out first")
     ap.add_argument("--sensitivity", action="store_true", help="the design battery instead of the suites")
+    ap.add_argument("--draws", action="store_true",
+                    help="MPC-adaptive's design check on fresh family draws instead of the suites")
     add_backend_arguments(ap)
     a = ap.parse_args(argv)
     try:  # the folder is this job's (both modes write it), checked before any work
@@ -214,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
 def _main(a: argparse.Namespace, argv: list[str] | None) -> int:
     if a.sensitivity:
         sensitivity(Path(a.out), backend_from_args(a))
+        return 0
+    if a.draws:
+        bank_design(Path(a.out), backend_from_args(a))
         return 0
     suites = a.suite or list(SUITES)
     controllers = a.controller or list(CONTROLLERS)

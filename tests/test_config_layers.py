@@ -113,19 +113,21 @@ def test_each_error_is_one_line_naming_the_file(tmp_path: Path) -> None:
 
 
 def test_the_committed_configurations_are_a_base_and_overlays() -> None:
-    """29 files: the base holds the whole benchmark, each variant only its patch over it and at most a
-    one-line note (the research notes live in docs/generalization-variants.md)."""
-    assert len(VARIANTS) == 29
+    """30 files: the base holds the whole benchmark, each variant only its patch over the base or over
+    another variant, and at most a one-line note (the research notes live in
+    docs/generalization-variants.md)."""
+    assert len(VARIANTS) == 30
     base = json.loads((CONFIGS / "generalization.json").read_text())
     assert "extends" not in base and "description" not in base
     docs = (ROOT / "docs" / "generalization-variants.md").read_text()
     for name in VARIANTS:
         raw = json.loads((CONFIGS / name).read_text())
-        assert raw["extends"] == "generalization.json", name
+        assert raw["extends"] == "generalization.json" or raw["extends"] in VARIANTS, name
+        parent = load_layered(CONFIGS / raw["extends"])
         assert "description" not in raw and "\n" not in raw.get("note", ""), name
         assert set(raw) - {"extends", "note"}, f"{name} changes nothing"
-        for key, value in raw.items():  # only what it changes: no entry repeats the base's value
-            assert key in ("extends", "note") or base.get(key) != value, (name, key)
+        for key, value in raw.items():  # only what it changes: no entry repeats its parent's value
+            assert key in ("extends", "note") or parent.get(key) != value, (name, key)
         assert f"experiments/configs/{name}" in docs, f"{name} has no section in the docs"
     assert not list((ROOT / "experiments").glob("generalization*.json")), "old full copies are back"
 

@@ -145,7 +145,8 @@ def test_a_dropout_holds_the_channels_last_finite_value(name, channel, bad, meas
 def test_a_dropout_before_any_finite_value_gives_0_v_and_holds_the_states(name, meas0):
     ctrl = make_controller(name, "example3")
     ctrl.reset()
+    fresh = ctrl.state.copy()
     bad = meas0.copy()
     bad[M_V] = math.nan
-    assert ctrl(bad) == 0.0 and not ctrl.state.any() and ctrl.held_periods == 0
+    assert ctrl(bad) == 0.0 and np.array_equal(ctrl.state, fresh) and ctrl.held_periods == 0
     assert math.isfinite(ctrl(meas0))

@@ -12,7 +12,16 @@ import pytest
 
 import hydro_env  # noqa: F401  (registers HydroServo-v0)
 from agents.controller import make_controller
-from agents.mpc import NX, ST_NONFINITE, MPCController, MPCParams, dual_cd, model_jacobian, model_step
+from agents.mpc import (
+    NX,
+    S_VALVE,
+    ST_NONFINITE,
+    MPCController,
+    MPCParams,
+    dual_cd,
+    model_jacobian,
+    model_step,
+)
 from agents.policy import ScriptedPolicy
 from agents.rollout import L_E, L_U, rollout
 from hydro_env.measurement import M_F1, M_F2, M_T, M_Y, M_YD, MEASUREMENT_FIELDS, N_MEAS
@@ -31,7 +40,7 @@ def meas0() -> np.ndarray:
     return env.measurement
 
 
-@pytest.mark.parametrize("name", ["MPC", "MPC-oracle"])
+@pytest.mark.parametrize("name", ["MPC", "MPC-adaptive", "MPC-oracle"])
 def test_commands_are_finite_and_within_the_input_bound_whatever_the_measurement(name, meas0):
     c = make_controller(name, "mismatch_valve")
     assert isinstance(c, MPCController) and c.config.u_limit == 10.0
@@ -57,7 +66,7 @@ def test_a_dropout_uses_the_last_finite_value_and_before_any_gives_0_v(meas0):
     seen, unseen = make_controller("MPC", "example3"), make_controller("MPC", "example3")
     bad = meas0.copy()
     bad[M_Y] = math.nan
-    assert seen(bad) == 0.0 and not seen.state.any() and seen.held_periods == 0
+    assert seen(bad) == 0.0 and not seen.state[:S_VALVE].any() and seen.held_periods == 0
     seen(meas0), unseen(meas0)
     assert seen(bad) == unseen(meas0) and np.array_equal(seen.state, unseen.state)
     assert (seen.held_periods, unseen.held_periods) == (1, 0)
@@ -229,7 +238,7 @@ def test_the_dual_solver_matches_casadi_qp():
     assert np.all(np.abs(u) <= 1.0 + 1e-9)
 
 
-@pytest.mark.parametrize("name", ["MPC", "MPC-oracle"])
+@pytest.mark.parametrize("name", ["MPC", "MPC-adaptive", "MPC-oracle"])
 def test_a_command_beyond_u_limit_is_clipped_to_it(name, meas0):
     """A 1 mV bound, far below what the MPC asks 5 mm above the reference: the command is -1 mV
     (to the QP's tolerance: its sweep budget may end 1e-12 V inside the bound)."""
