@@ -34,6 +34,8 @@ geometric mean against the MPC, the worst ratio to C1-AW, conditions over 1.1 x 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import platform
 import sys
@@ -100,38 +102,63 @@ def bank_design(out: Path, backend: Backend) -> None:
     results = run_jobs(draw_job, jobs, backend)
     wall = time.perf_counter() - t0
     rows = [{**j, **r} for j, r in zip(jobs, results)]
+    table = bank_design_table(rows)
+    atomic_write_json(out / "bank_design.json", {"wall_s": wall, "seeds": list(DRAW_SEEDS), "table": table,
+                                                 "rows": rows})
+    text = bank_design_markdown(table, wall)
+    atomic_write_text(out / "bank_design.md", text)
+    print(text, end="")
+
+
+def bank_design_table(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
+    """Per family and variant of the design check's rows (as run or as read back from its JSON)."""
+    def key(c: str, kw: dict[str, Any]) -> str:
+        return c + json.dumps(kw, sort_keys=True)
+
+    def pick(fam: str, c: str, kw: dict[str, Any]) -> list[dict[str, Any]]:
+        return [r for r in rows if r["family"] == fam and key(r["controller"], r["settings"]) == key(c, kw)]
+
     table: dict[str, dict[str, dict[str, float]]] = {}
     for f in DRAW_FAMILIES:
-        def az(c: str, kw: dict[str, Any], fam: str = f) -> np.ndarray:
-            return np.array([r["Az"] for r in rows if r["family"] == fam and r["controller"] == c
-                             and r["settings"] == kw])
-        ref, mpc = az("C1-AW", {}), az("MPC", {})
+        ref = np.array([r["Az"] for r in pick(f, "C1-AW", {})])
+        mpc = np.array([r["Az"] for r in pick(f, "MPC", {})])
         table[f] = {}
         for c, kw in DRAW_VARIANTS:
-            a = az(c, kw)
-            fails = [r["failed"] for r in rows
-                     if r["family"] == f and r["controller"] == c and r["settings"] == kw]
+            rs = pick(f, c, kw)
+            a = np.array([r["Az"] for r in rs])
+            cost = [r["solve_cpu_ms_median"] for r in rs if "solve_cpu_ms_median" in r]
             table[f][_variant_name(c, kw)] = {
                 "median_Az": float(np.median(a)), "geo_vs_mpc": float(np.exp(np.mean(np.log(a / mpc)))),
                 "worst_vs_mpc": float((a / mpc).max()), "worst_vs_c1_aw": float((a / ref).max()),
-                "over_1.1_c1_aw": int((a > 1.1 * ref).sum()), "failed": int(sum(fails))}
-    atomic_write_json(out / "bank_design.json", {"wall_s": wall, "seeds": list(DRAW_SEEDS), "table": table,
-                                                 "rows": rows})
+                "over_1.1_c1_aw": int((a > 1.1 * ref).sum()), "failed": int(sum(r["failed"] for r in rs)),
+                "solve_cpu_ms_median": float(np.median(cost)) if cost else math.nan,
+                "solve_cpu_ms_p99_worst": max((r["solve_cpu_ms_p99"] for r in rs if "solve_cpu_ms_p99" in r),
+                                              default=math.nan)}
+    return table
+
+
+def _ms(x: float | None) -> str:
+    # a compiled law records no solve time (NaN, null once written as JSON)
+    return "-" if x is None or math.isnan(x) else f"{x:.3f}"
+
+
+def bank_design_markdown(table: dict[str, dict[str, dict[str, float]]], wall: float) -> str:
     lines = ["# MPC-adaptive's design check", "",
              f"`python -m experiments.mpc_suites --draws --out results/mpc`: fresh draws {DRAW_SEEDS[0]}-"
              f"{DRAW_SEEDS[-1]} of each family, one 10 s episode each seeded with its draw's seed; "
              f"{wall:.0f} s.",
              "Geometric mean and worst of Az over the MPC's; worst over C1-AW's; draws above 1.1 x C1-AW; "
-             "failed episodes.", "",
+             "failed episodes; the solve's thread CPU time per period [ms]: the median over draws of each "
+             "episode's median, and the worst episode's p99.", "",
              "| family | controller, settings | median Az (m) | geo / MPC | worst / MPC | worst / C1-AW | "
-             "> 1.1 x C1-AW | failed |", "|---|---|---|---|---|---|---|---|"]
+             "> 1.1 x C1-AW | failed | CPU ms median | worst p99 |", "|---" * 10 + "|"]
     for f, t in table.items():
         for name, v in t.items():
             lines.append(f"| {f} | {name} | {v['median_Az']:.3g} | {v['geo_vs_mpc']:.3f} | "
                          f"{v['worst_vs_mpc']:.2f} | {v['worst_vs_c1_aw']:.2f} | {v['over_1.1_c1_aw']} | "
-                         f"{v['failed']} |")
-    atomic_write_text(out / "bank_design.md", "\n".join(lines) + "\n")
-    print("\n".join(lines))
+                         f"{v['failed']} | {_ms(v['solve_cpu_ms_median'])} | "
+                         f"{_ms(v['solve_cpu_ms_p99_worst'])} |")
+    return "\n".join(lines) + "\n"
 
 
 def episode_job(job: dict[str, Any]) -> dict[str, Any]:

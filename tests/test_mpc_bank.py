@@ -170,3 +170,30 @@ def test_bad_bank_settings_are_refused_in_one_line(kw, match):
 def test_the_oracle_refuses_a_bank():
     with pytest.raises(ValueError, match=r"valve_bank_hz = \(60\.0,\) for MPC-oracle.*allowed: \(\)"):
         make_controller("MPC-oracle", "example3", valve_bank_hz=(60.0,))
+
+
+def test_the_design_checks_table_reads_its_rows_as_run_or_from_json():
+    """bank_design_table on synthetic rows: the geometric mean and worst ratio to the MPC, the worst
+    to C1-AW, the count over 1.1 x C1-AW and the failures; the same from the rows' JSON form."""
+    import json as _json
+
+    from experiments import mpc_suites as ms
+
+    rows = []
+    for f in ms.DRAW_FAMILIES:
+        for k, seed in enumerate(ms.DRAW_SEEDS[:4]):
+            for c, kw in ms.DRAW_VARIANTS:
+                az = {"C1-AW": 10.0, "MPC": 1.0}.get(c, 2.0 if k == 0 else 0.5)
+                rows.append({"family": f, "seed": seed, "controller": c, "settings": kw, "Az": az,
+                             "failed": c == "MPC-adaptive" and k == 1, "solve_cpu_ms_median": 0.1 * (k + 1),
+                             "solve_cpu_ms_p99": 0.2 * (k + 1)})
+    table = ms.bank_design_table(rows)
+    again = ms.bank_design_table(_json.loads(_json.dumps(rows)))
+    assert again == table
+    v = table["envelope-ood"]["MPC-adaptive"]
+    assert v["geo_vs_mpc"] == pytest.approx((2.0 * 0.5 ** 3) ** 0.25)
+    assert (v["worst_vs_mpc"], v["worst_vs_c1_aw"], v["over_1.1_c1_aw"], v["failed"]) == (2.0, 0.2, 0, 1)
+    assert (v["solve_cpu_ms_median"], v["solve_cpu_ms_p99_worst"]) == pytest.approx((0.25, 0.8))
+    assert table["envelope-random"]["MPC"]["geo_vs_mpc"] == 1.0
+    assert "| envelope-ood | MPC-adaptive | 0.5 | 0.707 | 2.00 | 0.20 | 0 | 1 | 0.250 | 0.800 |" in \
+        ms.bank_design_markdown(table, 1.0)
