@@ -97,9 +97,12 @@ def test_the_oracle_equals_the_mpc_without_mismatch():
     assert not np.array_equal(a[L_U], b[L_U])
 
 
-def test_a_failed_solve_falls_back_to_c1_aw_and_is_counted():
+@pytest.mark.parametrize("name", ["MPC", "MPC-adaptive"])
+def test_a_failed_solve_falls_back_to_c1_aw_and_is_counted(name):
+    """Every third period fails; every second failure also diverges the estimate (the bank's too),
+    which the controller restores before the next period."""
     sc = make_scenario("example3", duration=0.05)
-    c = make_controller("MPC", sc)
+    c = make_controller(name, sc)
     ref = make_controller("C1-AW", sc)
     solve = c.solver
     calls = [0]
@@ -107,6 +110,10 @@ def test_a_failed_solve_falls_back_to_c1_aw_and_is_counted():
     def flaky(*args):
         calls[0] += 1
         if calls[0] % 3 == 0:
+            if calls[0] % 6 == 0:
+                args[1][:] = math.nan
+                if c.bank is not None:
+                    c.zs[:] = math.nan
             return math.nan, 0, ST_NONFINITE
         return solve(*args)
 
@@ -122,6 +129,7 @@ def test_a_failed_solve_falls_back_to_c1_aw_and_is_counted():
         if (k + 1) % 3 == 0:
             fallbacks += 1
             assert u == min(max(u_ref, -10.0), 10.0)
+            assert np.isfinite(c.state).all() and (c.bank is None or np.isfinite(c.zs).all())
         env.step(np.array([u / 10.0]))
     assert c.fallbacks == fallbacks == 10 and c.stats()["fallbacks"] == 10
 

@@ -125,35 +125,6 @@ def test_a_diverged_member_restarts_and_a_diverged_chosen_one_reports_nonfinite(
     assert math.isnan(u) and status == ST_NONFINITE and chosen == 0
 
 
-def test_a_failed_bank_solve_falls_back_to_c1_aw_and_restores_the_bank():
-    sc = make_scenario("example3", duration=0.05)
-    c = make_controller("MPC-adaptive", sc)
-    ref = make_controller("C1-AW", sc)
-    solve = c.solver
-    calls = [0]
-
-    def diverging(*args):
-        calls[0] += 1
-        if calls[0] == 3:
-            c.zs[:] = math.nan  # the whole bank diverges inside the failed period
-            args[1][:] = math.nan
-            return math.nan, 0, ST_NONFINITE
-        return solve(*args)
-
-    c.solver = diverging
-    env = gym.make("HydroServo-v0", scenario=sc).unwrapped
-    env.reset(seed=0)
-    ref.reset()
-    for k in range(6):
-        m = env.measurement
-        u_ref, u = ref(m), c(m)
-        if k == 2:
-            assert u == min(max(u_ref, -10.0), 10.0)
-            assert np.isfinite(c.zs).all() and np.isfinite(c.state[:NZ]).all()
-        env.step(np.array([u / 10.0]))
-    assert c.fallbacks == 1 and np.isfinite(c.zs).all()
-
-
 @pytest.mark.parametrize("kw,match", [
     ({"valve_bank_hz": (60.0, 60.0)}, r"^valve_bank_hz = \(60\.0, 60\.0\) repeats a member"),
     ({"valve_bank_hz": (40.0, 20.0)}, r"^valve_bandwidth_hz = 60\.0 is not in valve_bank_hz"),
