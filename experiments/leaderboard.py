@@ -80,7 +80,8 @@ BENCHMARKS = (BENCHMARK, ROOT / "results" / "generalization-loop-activity",
               ROOT / "results" / "generalization-loop-activity-300k",
               ROOT / "results" / "generalization-broad-300k",
               ROOT / "results" / "generalization-rate-penalty-300k",
-              ROOT / "results" / "generalization-mpc-residual-150k")
+              ROOT / "results" / "generalization-mpc-residual-150k",
+              ROOT / "results" / "generalization-adaptive-mpc-residual-150k")
 COMMITTED = ROOT / "results" / "leaderboard" / "leaderboard.json"
 RANK_ON = "iqm_Az"
 INTERVAL_STATS = {"median_Az": "median", "iqm_Az": "iqm", "mean_Az": "mean", "cvar10_Az": "cvar10"}
@@ -91,7 +92,7 @@ SUPERVISED = " (supervised)"  # the suffix of a learned row run under the safety
 # and inside the supervisor (where its base is compiled): a deployment option of a residual, scored for the
 # designs of record in turn (docs/beyond-the-loop.md); any run scores so with evaluate(..., guard=True)
 GUARDED_GROUPS = ("SAC-residual-ref-on-loop-activity-300k", "SAC-residual-ref-on-loop-rate-penalty-300k",
-                  "SAC-residual-ref-on-MPC-150k")
+                  "SAC-residual-ref-on-MPC-150k", "SAC-residual-ref-on-MPC-adaptive-150k")
 GUARDED = " (guarded)"
 GUARDED_SUPERVISED = " (guarded and supervised)"  # no comma: --only splits at commas
 # learned groups that also enter guarded at a fraction K of their authority (agents.residual_scale): K

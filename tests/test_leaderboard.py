@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import experiments.leaderboard as lb
-from agents.controller import REGISTRY
+from agents.controller import BASES, REGISTRY
 from agents.evaluation import scripted_result
 from hydro_env.suites import load, load_data
 
@@ -242,7 +242,7 @@ def test_every_benchmark_of_the_table_enters_as_its_groups_and_their_supervised_
             assert all((ROOT / d / "config.json").is_file() for d in row["runs"])
             base = json.loads((ROOT / row["runs"][0] / "config.json").read_text())["hyperparameters"].get(
                 "base_controller", "C1")
-            if base == "MPC":  # no supervised twin, guarded or not
+            if base not in BASES:  # an MPC: no supervised twin, guarded or not
                 assert not lb.supervisable(row["runs"][0])
                 assert f"{group}{lb.SUPERVISED}" not in rows and f"{group}{lb.GUARDED_SUPERVISED}" not in rows
                 expected += 1
