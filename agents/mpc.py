@@ -1,4 +1,5 @@
-"""MPC and MPC-oracle: offset-free nonlinear model predictive control by real-time iteration.
+"""MPC, MPC-adaptive and MPC-oracle: offset-free nonlinear model predictive control by real-time
+iteration.
 
 Per control period (docs/mpc.md gives the reasons and the measurements):
 
@@ -22,10 +23,12 @@ Per control period (docs/mpc.md gives the reasons and the measurements):
 3. The first command is applied. A non-finite result gives C1-AW's command for that period
    (counted as a fallback); the solve time, sweeps and fallbacks are recorded per period.
 
-``MPC`` uses the nominal plant without the fidelity options (no friction, ideal valve: the paper's
-plant, as C1 uses it) and no disturbance signals; ``MPC-oracle`` the condition's true plant (mismatch,
+``MPC`` uses the nominal plant without the fidelity options (no friction; a valve lag of its own,
+``valve_bandwidth_hz``, 60 Hz) and no disturbance signals; ``MPC-oracle`` the condition's true plant (mismatch,
 friction, valve lag) and its disturbance signals B(t), be(t), d1(t), q1(t), q2(t). The oracle is a
-reference for what a perfect model gives, not a deployable controller.
+reference for what a perfect model gives, not a deployable controller. ``MPC-adaptive`` is the MPC
+with a bank of models that differ in their valve lag, one EKF each, the QP on the member whose 20 ms
+open-loop predictions fit the measurements best (:func:`bank_period`, docs/mpc.md).
 """
 
 from __future__ import annotations
