@@ -24,9 +24,9 @@ Per control period (docs/mpc.md gives the reasons and the measurements):
    (counted as a fallback); the solve time, sweeps and fallbacks are recorded per period.
 
 ``MPC`` uses the nominal plant without the fidelity options (no friction; a valve lag of its own,
-``valve_bandwidth_hz``, 60 Hz) and no disturbance signals; ``MPC-oracle`` the condition's true plant (mismatch,
-friction, valve lag) and its disturbance signals B(t), be(t), d1(t), q1(t), q2(t). The oracle is a
-reference for what a perfect model gives, not a deployable controller. ``MPC-adaptive`` is the MPC
+``valve_bandwidth_hz``, 60 Hz) and no disturbance signals; ``MPC-oracle`` the condition's true plant
+(mismatch, friction, valve lag) and its disturbance signals B(t), be(t), d1(t), q1(t), q2(t). The
+oracle is a reference for what a perfect model gives, not a deployable controller. ``MPC-adaptive`` is the MPC
 with a bank of models that differ in their valve lag, one EKF each, the QP on the member whose 20 ms
 open-loop predictions fit the measurements best (:func:`bank_period`, docs/mpc.md).
 """
