@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from hydro_env.batch_kernel import all_finite
 from hydro_env.dynamics import plant_derivatives
 from hydro_env.jit import njit
 from hydro_env.measurement import (
@@ -461,14 +462,6 @@ def mpc_solve(z, u_last, meas, k, p, dist, use_dist, useq, nu):
 
 
 @njit
-def _finite(a):
-    for x in a.flat:
-        if not math.isfinite(x):
-            return False
-    return True
-
-
-@njit
 def window_error(snap, wu, t0, dt, n_sub, p, dist, use_dist, meas, sig):
     """The squared error, over the sensor noise, of the model p's open-loop prediction of
     meas[y, v, P1, P2] from the estimate ``snap`` taken at t0, under the commands wu applied since
@@ -509,7 +502,7 @@ def bank_period(meas, zs, covs, snaps, wu, wt, scores, chosen, first, u_last, dt
         wu[int(wt[1])] = u_last
         wt[1] += 1.0
         for i in range(m):
-            if _finite(zs[i]) and _finite(covs[i]):  # a diverged member is restarted below
+            if all_finite(zs[i]) and all_finite(covs[i]):  # a diverged member is restarted below
                 kf_step(meas, zs[i], covs[i], u_last, meas[M_T] - dt, dt, models[i], dist, use_dist, sig,
                         wq, n_sub_kf)
         if int(wt[1]) == wu.shape[0]:
@@ -520,7 +513,7 @@ def bank_period(meas, zs, covs, snaps, wu, wt, scores, chosen, first, u_last, dt
     healthy = np.empty(m, dtype=np.bool_)
     worst = -math.inf
     for i in range(m):
-        healthy[i] = math.isfinite(scores[i]) and _finite(zs[i]) and _finite(covs[i])
+        healthy[i] = math.isfinite(scores[i]) and all_finite(zs[i]) and all_finite(covs[i])
         if healthy[i]:
             worst = max(worst, scores[i])
     for i in range(m):
@@ -536,7 +529,7 @@ def bank_period(meas, zs, covs, snaps, wu, wt, scores, chosen, first, u_last, dt
             best = i
     if scores[best] < scores[chosen] - log_ratio:
         chosen = best
-    if not (_finite(zs[chosen]) and _finite(covs[chosen])):
+    if not (all_finite(zs[chosen]) and all_finite(covs[chosen])):
         return math.nan, 0, ST_NONFINITE, chosen
     u, sweeps, status = mpc_solve(zs[chosen], u_last, meas, k, models[chosen], dist, use_dist, useq, nu)
     return u, sweeps, status, chosen
