@@ -620,7 +620,7 @@ class MPCController:
         self.sweeps: list[int] = []
         self.fallbacks = 0
         self.not_converged = 0
-        self.state[S_VALVE] = self.config.valve_bandwidth_hz
+        self.state[S_VALVE] = self.model[P_VALVE_HZ]  # the oracle's is the condition's valve
         if self.bank is not None:
             for a in (self.zs, self.covs, self.snaps, self.scores, self.window_t, self.window_u):
                 a[...] = 0.0
