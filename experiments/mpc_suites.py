@@ -85,10 +85,14 @@ def draw_job(job: dict[str, Any]) -> dict[str, Any]:
     sc = draw_scenario(job["family"], job["seed"])
     kw = {k: tuple(v) if isinstance(v, list) else v for k, v in job["settings"].items()}
     tr = rollout(make_controller(job["controller"], sc, **kw), sc, seed=job["seed"])
+    return {**_scored(tr, sc), "valve_bandwidth_hz": sc.true_plant.valve_bandwidth_hz, **(tr.stats or {})}
+
+
+def _scored(tr: Any, sc: Any) -> dict[str, Any]:
+    """A rollout's suite result, from the policy's view of its log (agents.evaluation.scripted_result)."""
     n = tr.n_steps
     t, e, u = tr.log[1:n + 1, L_T], tr.log[1:n + 1, L_E], tr.log[:n, L_U]
-    res = suite_result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
-    return {**res, "valve_bandwidth_hz": sc.true_plant.valve_bandwidth_hz, **(tr.stats or {})}
+    return suite_result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
 
 
 def _variant_name(c: str, kw: dict[str, Any]) -> str:
@@ -170,10 +174,8 @@ def episode_job(job: dict[str, Any]) -> dict[str, Any]:
     t0, c0 = time.perf_counter(), time.process_time()
     tr = rollout(make_controller(job["controller"], sc), sc, seed=job["seed"])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    n = tr.n_steps
-    t, e, u = tr.log[1:n + 1, L_T], tr.log[1:n + 1, L_E], tr.log[:n, L_U]
-    res = suite_result(episode_metrics(t, e, u, sc, tr.violated), tr.status, sc)
-    return {**res, "status": tr.status, "episode_wall_s": wall, "episode_cpu_s": cpu, **(tr.stats or {})}
+    return {**_scored(tr, sc), "status": tr.status, "episode_wall_s": wall, "episode_cpu_s": cpu,
+            **(tr.stats or {})}
 
 
 def sensitivity_job(job: dict[str, Any]) -> dict[str, Any]:
